@@ -1,3 +1,8 @@
 file(GLOB POSA_BENCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
 add_executable(posa_bench ${POSA_BENCH_SOURCES})
 target_link_libraries(posa_bench PRIVATE posa benchmark::benchmark benchmark::benchmark_main posa_warnings)
+
+# The partition study is a measurement program, not a microbenchmark: it
+# lives in its own directory so that the glob above leaves it out.
+add_executable(posa_partition_study ${CMAKE_CURRENT_SOURCE_DIR}/partition_study/partition_study.cpp)
+target_link_libraries(posa_partition_study PRIVATE posa posa_warnings)

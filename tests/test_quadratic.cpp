@@ -6,8 +6,6 @@
 
 #include <gtest/gtest.h>
 
-#include "error_matchers.hpp"
-
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
 #include <algorithm>
@@ -18,9 +16,11 @@
 #include <string>
 #include <vector>
 
+#include "error_matchers.hpp"
 #include "posa/core/error.hpp"
 #include "posa/core/rng.hpp"
 #include "posa/env/quadratic.hpp"
+#include "posa/estimator/true_gradient.hpp"
 #include "posa/policy/gaussian_policy.hpp"
 
 namespace {
@@ -76,52 +76,14 @@ MatrixD random_factor(Index m, double lo, double off, Rng& rng) {
 // pi_theta = N(mu_theta(s), L_theta L_theta^T), and its exact gradient over
 // the policy's flat parameters.
 
-// states: obs_dim x N, one state per column.
+// Thin wrappers over the library's reference (the state is what the policy sees).
 double policy_objective(const QuadraticTask& task, const Policy& policy, const MatrixD& states) {
-  Policy::Workspace ws;
-  const MatrixD& mean = policy.mean(states, ws);
-  const MatrixD l = policy.factor();
-  double total = 0.0;
-  for (Index b = 0; b < states.cols(); ++b)
-    total += task.expected_reward(states.col(b), mean.col(b), l);
-  return total / static_cast<double>(states.cols());
+  return posa::estimator::quadratic_objective(task, policy, states, states);
 }
 
 VectorD policy_objective_grad(const QuadraticTask& task, const Policy& policy,
                               const MatrixD& states) {
-  const Index n = states.cols();
-  const Index m = policy.act_dim();
-  Policy::Workspace ws;
-  const MatrixD mean = policy.mean(states, ws);
-  const MatrixD l = policy.factor();
-  MatrixD d_mean(m, n);
-  MatrixD d_l_total = MatrixD::Zero(m, m);
-  VectorD d_mu;
-  MatrixD d_l;
-  for (Index b = 0; b < n; ++b) {
-    task.expected_reward_grad(states.col(b), mean.col(b), l, d_mu, d_l);
-    d_mean.col(b) = d_mu / static_cast<double>(n);
-    d_l_total += d_l / static_cast<double>(n);
-  }
-  // The mean network through the reparameterised upstream with xi = 0
-  // (which contributes nothing to the covariance).
-  const MatrixD zero_xi = MatrixD::Zero(m, n);
-  Policy::Upstream up;
-  up.reparam = &d_mean;
-  up.xi = &zero_xi;
-  VectorD grad = VectorD::Zero(policy.num_params());
-  policy.backward(states, ws, up, grad.data());
-  // The covariance parameters C: free off-diagonals are L_ij, the diagonal
-  // is log L_ii.
-  Eigen::Map<MatrixD> grad_c(grad.data() + policy.mean_network().num_params(), m, m);
-  for (Index j = 0; j < m; ++j)
-    for (Index i = 0; i < m; ++i) {
-      if (i == j)
-        grad_c(i, i) += d_l_total(i, i) * l(i, i);
-      else if (policy.is_free(i, j))
-        grad_c(i, j) += d_l_total(i, j);
-    }
-  return grad;
+  return posa::estimator::quadratic_objective_grad(task, policy, states, states);
 }
 
 // ---------------------------------------------------------------------------

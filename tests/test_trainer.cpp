@@ -1,9 +1,12 @@
 #include <gtest/gtest.h>
 
+#include <cctype>
 #include <cmath>
+#include <string>
 
 #include "posa/algo/trainer.hpp"
 #include "posa/core/error.hpp"
+#include "posa/env/quadratic.hpp"
 #include "posa/estimator/surrogate.hpp"
 #include "posa/io/checkpoint.hpp"
 
@@ -25,9 +28,18 @@ TrainConfig small_config(const std::string& env, int iterations) {
 
 // Everything but the timings.
 std::vector<double> signature(const IterationStats& s) {
-  return {static_cast<double>(s.iteration), static_cast<double>(s.total_steps), s.episode_return_mean,
-          static_cast<double>(s.episodes), s.policy_loss, s.value_loss, s.approx_kl, s.clip_frac, s.entropy,
-          s.explained_variance, s.learning_rate, s.grad_norm};
+  return {static_cast<double>(s.iteration),
+          static_cast<double>(s.total_steps),
+          s.episode_return_mean,
+          static_cast<double>(s.episodes),
+          s.policy_loss,
+          s.value_loss,
+          s.approx_kl,
+          s.clip_frac,
+          s.entropy,
+          s.explained_variance,
+          s.learning_rate,
+          s.grad_norm};
 }
 
 void expect_same(const std::vector<double>& a, const std::vector<double>& b) {
@@ -41,10 +53,21 @@ void expect_same(const std::vector<double>& a, const std::vector<double>& b) {
   }
 }
 
-class ResumeTest : public ::testing::TestWithParam<const char*> {};
+struct ResumeCase {
+  const char* env;
+  const char* estimator;
+  const char* subspaces;
+};
+
+class ResumeTest : public ::testing::TestWithParam<ResumeCase> {};
 
 TEST_P(ResumeTest, ResumedRunMatchesAnUninterruptedOne) {
-  const TrainConfig c = small_config(GetParam(), 6);
+  TrainConfig c = small_config(GetParam().env, 6);
+  c.estimator = GetParam().estimator;
+  c.subspaces = GetParam().subspaces;
+  // A learned partition that changes before the interruption.
+  c.partition_warmup = 1;
+  c.partition_patience = 1;
   Trainer straight(c);
   std::vector<std::vector<double>> rows;
   while (!straight.done()) rows.push_back(signature(straight.iterate()));
@@ -55,13 +78,74 @@ TEST_P(ResumeTest, ResumedRunMatchesAnUninterruptedOne) {
   const auto bytes = first.checkpoint().encode();
   auto resumed = Trainer::from_checkpoint(io::Checkpoint::decode(bytes, "test checkpoint"));
   EXPECT_EQ(resumed->iteration(), 3);
-  for (int i = 3; i < 6; ++i) expect_same(signature(resumed->iterate()), rows[static_cast<size_t>(i)]);
+  for (int i = 3; i < 6; ++i)
+    expect_same(signature(resumed->iterate()), rows[static_cast<size_t>(i)]);
   EXPECT_TRUE(resumed->policy().params() == straight.policy().params());
+  EXPECT_EQ(resumed->policy().partition(), straight.policy().partition());
   EXPECT_TRUE(resumed->done());
 }
 
 INSTANTIATE_TEST_SUITE_P(Trainer, ResumeTest,
-                         ::testing::Values("Hopper-v4", "Quadratic-m4-k2:horizon=50", "2x-Ant-v4"));
+                         ::testing::Values(ResumeCase{"Hopper-v4", "ppo", ""},
+                                           ResumeCase{"Quadratic-m4-k2:horizon=50", "ppo", ""},
+                                           ResumeCase{"2x-Ant-v4", "ppo", ""},
+                                           ResumeCase{"Quadratic-m6-k2:horizon=50", "asdg", "2"},
+                                           ResumeCase{"Hopper-v4", "gadb", ""},
+                                           ResumeCase{"Hopper-v4", "adfb", ""}),
+                         [](const auto& info) {
+                           std::string name =
+                               std::string(info.param.env) + "_" + info.param.estimator;
+                           for (char& ch : name)
+                             if (!std::isalnum(static_cast<unsigned char>(ch))) ch = '_';
+                           return name;
+                         });
+
+TEST(Trainer, PresetsSetUpTheirPartitionBaselineAndCovariance) {
+  TrainConfig c = small_config("Quadratic-m6-k2:horizon=50", 4);
+  c.estimator = "asdg";
+  c.subspaces = "2";
+  c.partition_warmup = 1;
+  c.partition_patience = 1;
+  Trainer asdg(c);
+  // The resolved choices are written back, so config.json says what ran.
+  EXPECT_EQ(asdg.config().baseline, "rb");
+  EXPECT_EQ(asdg.config().covariance, "block");
+  EXPECT_EQ(asdg.policy().partition().num_blocks(), 1);  // warm-up
+  ASSERT_NE(asdg.partition_learner(), nullptr);
+  IterationStats s = asdg.iterate();
+  EXPECT_TRUE(std::isfinite(s.critic_loss));
+  EXPECT_TRUE(std::isfinite(s.critic_explained_variance));
+  s = asdg.iterate();
+  EXPECT_EQ(s.subspaces, 2);
+  EXPECT_EQ(asdg.policy().partition().num_blocks(), 2);
+  EXPECT_EQ(s.partition, asdg.policy().partition().to_string());
+
+  c = small_config("Quadratic-m6-k2:horizon=50", 2);
+  c.estimator = "adfb";
+  Trainer adfb(c);
+  EXPECT_EQ(adfb.policy().partition(), Partition::singletons(6));
+  EXPECT_EQ(adfb.partition_learner(), nullptr);
+  EXPECT_EQ(adfb.iterate().subspaces, 6);
+
+  c.estimator = "ppo";
+  c.subspaces = "true";
+  Trainer oracle(c);
+  const env::QuadraticTask task(env::parse_quadratic("Quadratic-m6-k2:horizon=50", {}));
+  EXPECT_EQ(oracle.policy().partition(), task.partition());
+  const IterationStats p = oracle.iterate();
+  EXPECT_TRUE(std::isnan(p.critic_loss));  // ppo has no critic
+
+  c.estimator = "gadb";
+  c.subspaces = "";
+  Trainer gadb(c);
+  EXPECT_EQ(gadb.config().baseline, "stein");
+  EXPECT_EQ(gadb.policy().partition().num_blocks(), 1);
+  EXPECT_TRUE(std::isfinite(gadb.iterate().policy_loss));
+
+  c = small_config("Hopper-v4", 2);
+  c.subspaces = "true";
+  EXPECT_THROW(Trainer{c}, Error);  // Hopper has no known partition
+}
 
 TEST(Trainer, SameSeedSameRunOnAnyThreadCount) {
   TrainConfig a = small_config("Hopper-v4", 2), b = a;
@@ -194,11 +278,11 @@ TEST(Surrogate, ClippingZeroesTheGradientOutsideTheTrustRegion) {
   lp_new << 0.5f, 0.5f, -0.5f, -0.5f, 0.0f, 0.1f, 0.0f, -0.1f;
   adv << 1.0f, -1.0f, 1.0f, -1.0f, 2.0f, 2.0f, -2.0f, -2.0f;
   const auto s = estimator::clipped_surrogate(lp_new, lp_old, adv, 0.2, grad);
-  EXPECT_EQ(grad(0, 0), 0.0f);                                        // rho high, A > 0: clipped
-  EXPECT_NEAR(grad(0, 1), std::exp(0.5f) / 4.0f, 1e-6);               // rho high, A < 0: -rho A / B
-  EXPECT_NEAR(grad(0, 2), -std::exp(-0.5f) / 4.0f, 1e-6);             // rho low, A > 0: unclipped
-  EXPECT_EQ(grad(0, 3), 0.0f);                                        // rho low, A < 0: clipped
-  EXPECT_NEAR(grad(1, 0), -2.0f / 4.0f, 1e-6);                        // inside the region
+  EXPECT_EQ(grad(0, 0), 0.0f);                             // rho high, A > 0: clipped
+  EXPECT_NEAR(grad(0, 1), std::exp(0.5f) / 4.0f, 1e-6);    // rho high, A < 0: -rho A / B
+  EXPECT_NEAR(grad(0, 2), -std::exp(-0.5f) / 4.0f, 1e-6);  // rho low, A > 0: unclipped
+  EXPECT_EQ(grad(0, 3), 0.0f);                             // rho low, A < 0: clipped
+  EXPECT_NEAR(grad(1, 0), -2.0f / 4.0f, 1e-6);             // inside the region
   EXPECT_NEAR(s.clip_frac, 4.0 / 8.0, 1e-12);
   EXPECT_GT(s.approx_kl, 0.0);
 }

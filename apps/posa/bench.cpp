@@ -24,7 +24,9 @@ struct BenchOptions {
   int train_iterations = 3;
 };
 
-double elapsed(Clock::time_point since) { return std::chrono::duration<double>(Clock::now() - since).count(); }
+double elapsed(Clock::time_point since) {
+  return std::chrono::duration<double>(Clock::now() - since).count();
+}
 
 // Environment steps per second that `mj_step` alone reaches on one thread
 // (simulator steps / frame skip), under random controls, restarting the
@@ -42,7 +44,8 @@ double raw_env_sps(const std::string& id, double seconds) {
   const auto start = Clock::now();
   while (true) {
     for (int batch = 0; batch < 100; ++batch) {
-      for (int j = 0; j < m->nu; ++j) d->ctrl[j] = rng.uniform(task->action_low()[j], task->action_high()[j]);
+      for (int j = 0; j < m->nu; ++j)
+        d->ctrl[j] = rng.uniform(task->action_low()[j], task->action_high()[j]);
       for (int s = 0; s < task->frame_skip(); ++s) mj_step(m, d);
       ++env_steps;
       if (!task->is_healthy() || env_steps % 1000 == 0) task->reset(rng.next_u64(), obs);
@@ -62,7 +65,8 @@ double vecenv_sps(const std::string& id, int num_envs, int threads, double secon
     Matrix a(venv.act_dim(), num_envs);
     for (Index c = 0; c < a.cols(); ++c)
       for (Index r = 0; r < a.rows(); ++r)
-        a(r, c) = static_cast<Scalar>(rng.uniform(venv.env(0).action_low()[r], venv.env(0).action_high()[r]));
+        a(r, c) = static_cast<Scalar>(
+            rng.uniform(venv.env(0).action_low()[r], venv.env(0).action_high()[r]));
     actions.push_back(a);
   }
   long steps = 0;
@@ -76,7 +80,8 @@ double vecenv_sps(const std::string& id, int num_envs, int threads, double secon
 }
 
 // End-to-end training throughput with the default settings (2 threads):
-// rollouts, advantages and the full PPO update, after one warm-up iteration.
+// rollouts, advantages, baselines and the full update (and for asdg the
+// critic fit and the partition step), after one warm-up iteration.
 double train_sps(const std::string& id, const std::string& estimator, int iterations) {
   algo::TrainConfig c;
   c.env = id;
@@ -92,20 +97,26 @@ double train_sps(const std::string& id, const std::string& estimator, int iterat
 
 int run_bench(const BenchOptions& opt) {
   std::vector<std::string> ids = opt.envs;
-  if (ids.empty()) ids = {"Hopper-v4", "Walker2d-v4", "HalfCheetah-v4", "Ant-v4", "Humanoid-v4", "Quadratic-m40-k8"};
+  if (ids.empty())
+    ids = {"Hopper-v4", "Walker2d-v4", "HalfCheetah-v4",
+           "Ant-v4",    "Humanoid-v4", "Quadratic-m40-k8"};
   for (const auto& id : ids) env::make_env(id);  // reject a bad id before measuring anything
   nlohmann::json tasks = nlohmann::json::array();
   if (!opt.json)
-    std::printf("%-18s %10s %10s %10s %10s %9s %10s %9s\n", "env", "raw_1t", "raw_2t", "vecenv_1t",
-                "vecenv_2t", "v2t/raw", "train_ppo", "ppo/raw");
+    std::printf("%-18s %10s %10s %10s %10s %9s %10s %9s %10s %9s\n", "env", "raw_1t", "raw_2t",
+                "vecenv_1t", "vecenv_2t", "v2t/raw", "train_ppo", "ppo/raw", "train_asdg",
+                "asdg/ppo");
   for (const auto& id : ids) {
     const double raw1 = raw_env_sps(id, opt.seconds);
     const double raw2 = 2.0 * raw1;
     const double v1 = vecenv_sps(id, opt.num_envs, 1, opt.seconds);
     const double v2 = vecenv_sps(id, opt.num_envs, 2, opt.seconds);
     const double ppo = opt.train_iterations > 0 ? train_sps(id, "ppo", opt.train_iterations) : 0.0;
-    nlohmann::json row{{"env", id}, {"num_envs", opt.num_envs}, {"vecenv_sps_1t", v1}, {"vecenv_sps_2t", v2}};
-    if (ppo > 0) row["train_sps"] = {{"ppo", ppo}};
+    const double asdg =
+        opt.train_iterations > 0 ? train_sps(id, "asdg", opt.train_iterations) : 0.0;
+    nlohmann::json row{
+        {"env", id}, {"num_envs", opt.num_envs}, {"vecenv_sps_1t", v1}, {"vecenv_sps_2t", v2}};
+    if (ppo > 0) row["train_sps"] = {{"ppo", ppo}, {"asdg", asdg}};
     if (raw1 > 0) {
       row["raw_sps_1t"] = raw1;
       row["raw_sps_2t"] = raw2;
@@ -115,19 +126,23 @@ int run_bench(const BenchOptions& opt) {
     tasks.push_back(row);
     if (!opt.json) {
       if (raw1 > 0)
-        std::printf("%-18s %10.0f %10.0f %10.0f %10.0f %8.1f%% %10.0f %8.1f%%\n", id.c_str(), raw1, raw2, v1, v2,
-                    100 * v2 / raw2, ppo, 100 * ppo / raw2);
+        std::printf("%-18s %10.0f %10.0f %10.0f %10.0f %8.1f%% %10.0f %8.1f%% %10.0f %8.1f%%\n",
+                    id.c_str(), raw1, raw2, v1, v2, 100 * v2 / raw2, ppo, 100 * ppo / raw2, asdg,
+                    100 * asdg / ppo);
       else
-        std::printf("%-18s %10s %10s %10.0f %10.0f %9s %10.0f %9s\n", id.c_str(), "-", "-", v1, v2, "-", ppo, "-");
+        std::printf("%-18s %10s %10s %10.0f %10.0f %9s %10.0f %9s %10.0f %8.1f%%\n", id.c_str(),
+                    "-", "-", v1, v2, "-", ppo, "-", asdg, 100 * asdg / ppo);
       std::fflush(stdout);
     }
   }
   if (opt.json) {
     std::printf("%s\n", nlohmann::json{{"tasks", tasks}}.dump(2).c_str());
   } else {
-    std::printf("environment steps per second; raw = mj_step alone / frame skip (raw_2t = 2 x raw_1t); "
-                "VecEnv with %d environments; train = end-to-end ppo with the default settings, 2 threads\n",
-                opt.num_envs);
+    std::printf(
+        "environment steps per second; raw = mj_step alone / frame skip (raw_2t = 2 x raw_1t); "
+        "VecEnv with %d environments; train = end-to-end ppo / asdg with the default settings, 2 "
+        "threads\n",
+        opt.num_envs);
   }
   return 0;
 }
@@ -139,8 +154,10 @@ void register_bench(CLI::App& app) {
   CLI::App* sub = app.add_subcommand("bench", "Throughput of physics and batched environments");
   sub->add_flag("--json", opt->json, "Print JSON");
   sub->add_option("--env", opt->envs, "Limit to these environment ids");
-  sub->add_option("--seconds", opt->seconds, "Measuring time per figure")->check(CLI::Range(0.05, 600.0));
-  sub->add_option("--envs", opt->num_envs, "Environments in the VecEnv")->check(CLI::Range(1, 4096));
+  sub->add_option("--seconds", opt->seconds, "Measuring time per figure")
+      ->check(CLI::Range(0.05, 600.0));
+  sub->add_option("--envs", opt->num_envs, "Environments in the VecEnv")
+      ->check(CLI::Range(1, 4096));
   sub->add_option("--train-iterations", opt->train_iterations,
                   "Timed training iterations per task (0: skip the end-to-end figure)")
       ->check(CLI::Range(0, 1000));

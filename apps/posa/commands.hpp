@@ -28,5 +28,6 @@ void register_envs(CLI::App& app);
 void register_bench(CLI::App& app);
 void register_train(CLI::App& app);
 void register_eval(CLI::App& app);
+void register_variance(CLI::App& app);
 
 }  // namespace posa::cli

@@ -16,6 +16,7 @@ int main(int argc, char** argv) {
   posa::cli::register_envs(app);
   posa::cli::register_train(app);
   posa::cli::register_eval(app);
+  posa::cli::register_variance(app);
   posa::cli::register_bench(app);
   std::vector<std::string> args;
   try {

@@ -24,23 +24,69 @@ env::EnvArgs parse_args(const std::vector<std::string>& items) {
   return args;
 }
 
-std::vector<Index> to_index(const std::vector<long>& v) { return {v.begin(), v.end()}; }
+std::vector<Index> to_index(const std::vector<long>& v) {
+  return {v.begin(), v.end()};
+}
 
-policy::GaussianPolicyConfig policy_config(const TrainConfig& c, Index obs_dim, Index act_dim) {
+policy::GaussianPolicyConfig policy_config(const TrainConfig& c, Index obs_dim, Index act_dim,
+                                           policy::Covariance covariance) {
   policy::GaussianPolicyConfig p;
   p.obs_dim = obs_dim;
   p.act_dim = act_dim;
   p.hidden = to_index(c.policy_hidden);
   p.activation = nn::parse_activation(c.activation);
-  p.covariance = policy::parse_covariance(c.covariance);
+  p.covariance = covariance;
   p.init_log_std = c.init_log_std;
   return p;
 }
 
 const TrainConfig& validated(const TrainConfig& c) {
   c.validate();
-  POSA_REQUIRE(c.estimator == "ppo", "unknown estimator '" + c.estimator + "' (allowed: ppo)");
+  partition::parse_split_method(c.partition_method);
+  estimator::parse_hessian_statistic(c.partition_statistic);
   return c;
+}
+
+// The partition a run starts from: the fixed one, the environment's true
+// one, or K = 1 while a learned partition warms up.
+Partition initial_partition(const estimator::EstimatorSpec& spec, const env::VecEnv& venv) {
+  const int m = static_cast<int>(venv.act_dim());
+  switch (spec.source) {
+    case estimator::PartitionSource::kFixed:
+      return spec.fixed_k == 1 ? Partition::single_block(m) : Partition::singletons(m);
+    case estimator::PartitionSource::kTrue: {
+      const auto p = venv.env(0).true_partition();
+      POSA_REQUIRE(p.has_value(),
+                   "--subspaces true: environment " + venv.env(0).id() + " has no known partition");
+      return *p;
+    }
+    case estimator::PartitionSource::kLearned:
+      return Partition::single_block(m);
+  }
+  return Partition::single_block(m);
+}
+
+partition::LearnerConfig learner_config(const TrainConfig& c,
+                                        const estimator::EstimatorSpec& spec) {
+  partition::LearnerConfig l;
+  l.subspaces = spec.fixed_k;
+  l.method = partition::parse_split_method(c.partition_method);
+  l.tau = c.partition_tau;
+  l.smoothing = c.partition_smoothing;
+  l.warmup = c.partition_warmup;
+  l.patience = c.partition_patience;
+  return l;
+}
+
+// Resolves the estimator and writes the resolved choices back, so that the
+// run's config.json says exactly what ran.
+estimator::EstimatorSpec resolve(TrainConfig& c, Index act_dim) {
+  estimator::EstimatorSpec s = estimator::resolve_estimator(
+      c.estimator, c.subspaces, c.baseline, c.covariance, static_cast<int>(act_dim));
+  c.subspaces = s.subspaces;
+  c.baseline = estimator::baseline_name(s.baseline);
+  c.covariance = policy::covariance_name(s.covariance);
+  return s;
 }
 
 double explained_variance(const MatrixD& values, const MatrixD& returns) {
@@ -54,11 +100,13 @@ double explained_variance(const MatrixD& values, const MatrixD& returns) {
 
 Trainer::Trainer(TrainConfig config)
     : config_(validated(config)),
-      venv_(env::env_factory(config_.env, parse_args(config_.env_args)), config_.num_envs, config_.threads,
-            config_.seed),
-      policy_(policy_config(config_, venv_.obs_dim(), venv_.act_dim()),
-              Partition::single_block(static_cast<int>(venv_.act_dim()))),
-      value_net_(venv_.obs_dim(), to_index(config_.value_hidden), 1, nn::parse_activation(config_.activation)),
+      venv_(env::env_factory(config_.env, parse_args(config_.env_args)), config_.num_envs,
+            config_.threads, config_.seed),
+      spec_(resolve(config_, venv_.act_dim())),
+      policy_(policy_config(config_, venv_.obs_dim(), venv_.act_dim(), spec_.covariance),
+              initial_partition(spec_, venv_)),
+      value_net_(venv_.obs_dim(), to_index(config_.value_hidden), 1,
+                 nn::parse_activation(config_.activation)),
       value_params_(Vector::Zero(value_net_.num_params())),
       policy_adam_(policy_.num_params(), {.epsilon = config_.adam_epsilon}),
       value_adam_(value_net_.num_params(), {.epsilon = config_.adam_epsilon}),
@@ -68,6 +116,29 @@ Trainer::Trainer(TrainConfig config)
   Rng init(config_.seed, kInitStream);
   policy_.init(init);
   value_net_.init_orthogonal(value_params_.data(), init, std::sqrt(2.0f), 1.0f);
+  if (spec_.needs_critic()) {
+    critic::WideDeepConfig cc;
+    cc.obs_dim = venv_.obs_dim();
+    cc.act_dim = venv_.act_dim();
+    cc.state_hidden = to_index(config_.critic_hidden);
+    cc.deep_hidden = to_index(config_.critic_hidden);
+    cc.n_fm = config_.critic_fm;
+    cc.activation = nn::parse_activation(config_.activation);
+    critic_ = std::make_unique<critic::WideDeepCritic>(cc);
+    critic_params_.setZero(critic_->num_params());
+    critic_->init(critic_params_.data(), init);
+    critic_adam_ = std::make_unique<nn::Adam>(
+        critic_->num_params(), nn::AdamConfig{.epsilon = config_.adam_epsilon,
+                                              .weight_decay = config_.critic_weight_decay});
+    critic_fitter_ = std::make_unique<critic::CriticFitter>(
+        *critic_, critic::CriticFitConfig{.epochs = config_.critic_epochs,
+                                          .minibatches = config_.critic_minibatches,
+                                          .learning_rate = config_.critic_lr});
+  }
+  if (spec_.source == estimator::PartitionSource::kLearned) {
+    learner_ = std::make_unique<partition::PartitionLearner>(static_cast<int>(venv_.act_dim()),
+                                                             learner_config(config_, spec_));
+  }
 
   const Index n = config_.num_envs, steps = config_.steps_per_env(), batch = config_.batch_size();
   const Index obs_dim = venv_.obs_dim(), act_dim = venv_.act_dim();
@@ -78,6 +149,7 @@ Trainer::Trainer(TrainConfig config)
   act_buf_.setZero(act_dim, batch);
   xi_buf_.setZero(act_dim, batch);
   logp_buf_.setZero(k, batch);
+  mean_buf_.setZero(act_dim, batch);
   rewards_.setZero(n, steps);
   values_.setZero(n, steps);
   final_values_.setZero(n, steps);
@@ -93,14 +165,25 @@ Trainer::Trainer(TrainConfig config)
   perm_.resize(static_cast<size_t>(batch));
   mb_obs_.setZero(obs_dim, mb);
   mb_act_.setZero(act_dim, mb);
-  mb_logp_old_.setZero(k, mb);
-  mb_adv_.setZero(k, mb);
+  mb_xi_.setZero(act_dim, mb);
+  mb_qgrad_.setZero(act_dim, mb);
+  resize_block_buffers();
   mb_grad_v_.setZero(1, mb);
   mb_ret_.setZero(mb);
   mb_val_old_.setZero(mb);
   policy_grad_.setZero(policy_.num_params());
   value_grad_.setZero(value_net_.num_params());
   episode_returns_.reserve(static_cast<size_t>(batch));
+}
+
+void Trainer::resize_block_buffers() {
+  // Only on a partition change: K rows per sample.
+  const Index k = policy_.partition().num_blocks();
+  const Index batch = config_.batch_size(), mb = config_.minibatch_size();
+  if (logp_buf_.rows() != k) logp_buf_.setZero(k, batch);
+  if (mb_logp_old_.rows() != k || mb_logp_old_.cols() != mb) mb_logp_old_.setZero(k, mb);
+  if (mb_adv_.rows() != k || mb_adv_.cols() != mb) mb_adv_.setZero(k, mb);
+  if (base_buf_.rows() != k || base_buf_.cols() != batch) base_buf_.setZero(k, batch);
 }
 
 void Trainer::check_finite(const char* what, double value) const {
@@ -124,15 +207,18 @@ void Trainer::collect_rollout(IterationStats& stats) {
     started_ = true;
   }
   const Index n = config_.num_envs;
+  resize_block_buffers();
   episode_returns_.clear();
   for (Index t = 0; t < config_.steps_per_env(); ++t) {
     obs_buf_.middleCols(t * n, n) = obs_now_;
     policy_.sample(obs_now_, rng_, act_step_, xi_step_, roll_ws_);
+    mean_buf_.middleCols(t * n, n) = roll_ws_.mean;
     policy_.log_prob_blocks(obs_now_, act_step_, logp_step_, roll_ws_);
     act_buf_.middleCols(t * n, n) = act_step_;
     xi_buf_.middleCols(t * n, n) = xi_step_;
     logp_buf_.middleCols(t * n, n) = logp_step_;
-    values_.col(t) = value_net_.forward(value_params_.data(), obs_now_, value_cache_).transpose().cast<double>();
+    values_.col(t) =
+        value_net_.forward(value_params_.data(), obs_now_, value_cache_).transpose().cast<double>();
 
     venv_.step(act_step_);
     for (Index e = 0; e < n; ++e) {
@@ -148,7 +234,8 @@ void Trainer::collect_rollout(IterationStats& stats) {
         } else {
           final_obs_f_ = venv_.final_obs().col(e).cast<Scalar>();
         }
-        final_values_(e, t) = value_net_.forward(value_params_.data(), final_obs_f_, final_value_cache_)(0, 0);
+        final_values_(e, t) =
+            value_net_.forward(value_params_.data(), final_obs_f_, final_value_cache_)(0, 0);
       }
     }
     if (config_.scale_reward) {
@@ -160,16 +247,18 @@ void Trainer::collect_rollout(IterationStats& stats) {
     for (const auto& ep : venv_.finished()) episode_returns_.push_back(ep.episode_return);
     normalize_current_obs();
   }
-  last_values_ = value_net_.forward(value_params_.data(), obs_now_, value_cache_).transpose().cast<double>();
+  last_values_ =
+      value_net_.forward(value_params_.data(), obs_now_, value_cache_).transpose().cast<double>();
   stats.episodes = static_cast<long>(episode_returns_.size());
   double sum = 0.0;
   for (double r : episode_returns_) sum += r;
-  stats.episode_return_mean = episode_returns_.empty() ? std::nan("") : sum / static_cast<double>(stats.episodes);
+  stats.episode_return_mean =
+      episode_returns_.empty() ? std::nan("") : sum / static_cast<double>(stats.episodes);
 }
 
 void Trainer::compute_advantages() {
-  compute_gae({&rewards_, &values_, &final_values_, &terminated_, &truncated_, &last_values_}, config_.gamma,
-              config_.gae_lambda, advantages_, returns_);
+  compute_gae({&rewards_, &values_, &final_values_, &terminated_, &truncated_, &last_values_},
+              config_.gamma, config_.gae_lambda, advantages_, returns_);
   const Index n = config_.num_envs;
   for (Index t = 0; t < advantages_.cols(); ++t)
     for (Index e = 0; e < n; ++e) {
@@ -180,37 +269,97 @@ void Trainer::compute_advantages() {
   // Advantages normalised over the batch (ESTIMATORS.md: mean 0, std 1).
   const double mean = adv_flat_.cast<double>().mean();
   const double var = (adv_flat_.cast<double>().array() - mean).square().mean();
-  adv_flat_ = ((adv_flat_.cast<double>().array() - mean) / (std::sqrt(var) + 1e-8)).cast<Scalar>().matrix();
+  adv_flat_ =
+      ((adv_flat_.cast<double>().array() - mean) / (std::sqrt(var) + 1e-8)).cast<Scalar>().matrix();
+}
+
+void Trainer::compute_baselines(IterationStats& stats) {
+  stats.critic_loss = std::nan("");
+  stats.critic_explained_variance = std::nan("");
+  if (!critic_) return;
+  // The critic as it stood before it saw this batch (ESTIMATORS.md: no
+  // sample's baseline may depend on its own action through the fit).
+  estimator::CriticActionValue q(*critic_, critic_params_);
+  q.value(obs_buf_, act_buf_, q_row_);
+  const double var =
+      (adv_flat_.cast<double>().array() - adv_flat_.cast<double>().mean()).square().mean();
+  const Eigen::ArrayXd resid =
+      adv_flat_.cast<double>().array() - q_row_.transpose().cast<double>().array();
+  const double var_resid = (resid - resid.mean()).square().mean();
+  stats.critic_explained_variance = var > 0 ? 1.0 - var_resid / var : 0.0;
+  estimator::compute_baselines(
+      q, spec_.baseline, policy_.partition(), obs_buf_, act_buf_, mean_buf_, base_buf_,
+      spec_.baseline == estimator::Baseline::kStein ? &qgrad_buf_ : nullptr, base_ws_);
+}
+
+void Trainer::update_critic_and_partition(IterationStats& stats) {
+  if (!critic_) return;
+  stats.critic_loss =
+      critic_fitter_->fit(critic_params_, *critic_adam_, obs_buf_, act_buf_, adv_flat_, rng_);
+  check_finite("critic loss", stats.critic_loss);
+  POSA_REQUIRE(critic_params_.allFinite(),
+               "iteration " + std::to_string(iteration_ + 1) +
+                   ": critic parameters are not finite; the last good checkpoint is kept");
+  if (!learner_) return;
+  estimator::CriticActionValue q(*critic_, critic_params_,
+                                 estimator::parse_hessian_statistic(config_.partition_statistic));
+  q.hessian_statistic(obs_buf_, act_buf_, hessian_);
+  const Partition& next = learner_->update(hessian_);
+  // The next rollout samples under the new partition, so its old
+  // log-probabilities are those of the partition it was drawn under.
+  if (!(next == policy_.partition())) policy_.set_partition(next);
 }
 
 void Trainer::update(IterationStats& stats) {
   const Index batch = config_.batch_size();
   const Index mb = config_.minibatch_size();
-  const double frac = config_.anneal_lr ? 1.0 - static_cast<double>(iteration_) / config_.num_iterations() : 1.0;
+  const double frac =
+      config_.anneal_lr ? 1.0 - static_cast<double>(iteration_) / config_.num_iterations() : 1.0;
   const double lr = config_.learning_rate * frac;
   const auto ent = static_cast<Scalar>(config_.entropy_coef);
   double policy_loss = 0, value_loss = 0, kl = 0, clip_frac = 0, grad_norm = 0;
   long count = 0;
+  const bool stein = spec_.baseline == estimator::Baseline::kStein;
   for (Index i = 0; i < batch; ++i) perm_[static_cast<size_t>(i)] = i;
   for (int epoch = 0; epoch < config_.epochs; ++epoch) {
     for (Index i = batch - 1; i > 0; --i)
-      std::swap(perm_[static_cast<size_t>(i)], perm_[static_cast<size_t>(rng_.below(static_cast<std::uint64_t>(i + 1)))]);
+      std::swap(perm_[static_cast<size_t>(i)],
+                perm_[static_cast<size_t>(rng_.below(static_cast<std::uint64_t>(i + 1)))]);
     for (int m = 0; m < config_.minibatches; ++m) {
       for (Index j = 0; j < mb; ++j) {
         const Index s = perm_[static_cast<size_t>(m * mb + j)];
         mb_obs_.col(j) = obs_buf_.col(s);
         mb_act_.col(j) = act_buf_.col(s);
         mb_logp_old_.col(j) = logp_buf_.col(s);
-        // Per-block advantages A_k = Ahat - b_k; the ppo preset has no baseline.
-        mb_adv_.col(j).setConstant(adv_flat_[s]);
+        // Per-block advantages A_k = Ahat - b_k (b = 0 without a baseline).
+        mb_adv_.col(j) = base_buf_.col(s).unaryExpr([&](Scalar b) { return adv_flat_[s] - b; });
+        if (stein) {
+          mb_xi_.col(j) = xi_buf_.col(s);
+          mb_qgrad_.col(j) = qgrad_buf_.col(s);
+        }
         mb_ret_[j] = ret_flat_[s];
         mb_val_old_[j] = val_flat_[s];
       }
       policy_.log_prob_blocks(mb_obs_, mb_act_, mb_logp_new_, mb_ws_);
+      estimator::ControlVariate cv;
+      if (stein) {
+        // f(theta) = mu_theta(s) + L_theta xi at the current parameters.
+        policy_.factor(factor_);
+        mb_f_ = mb_ws_.mean;
+        mb_f_.noalias() += factor_ * mb_xi_;
+        cv = {
+            .partition = &policy_.partition(), .action_grad = &mb_qgrad_, .reparam_point = &mb_f_};
+      }
       const estimator::SurrogateStats ss =
-          estimator::clipped_surrogate(mb_logp_new_, mb_logp_old_, mb_adv_, config_.clip, mb_grad_logp_);
+          estimator::unified_surrogate(mb_logp_new_, mb_logp_old_, mb_adv_, config_.clip, cv,
+                                       mb_grad_logp_, stein ? &mb_grad_f_ : nullptr);
       policy_grad_.setZero();
-      policy_.backward(mb_obs_, mb_ws_, {.log_prob = &mb_grad_logp_, .entropy = -ent}, policy_grad_.data());
+      policy_.backward(mb_obs_, mb_ws_,
+                       {.log_prob = &mb_grad_logp_,
+                        .reparam = stein ? &mb_grad_f_ : nullptr,
+                        .xi = stein ? &mb_xi_ : nullptr,
+                        .entropy = -ent},
+                       policy_grad_.data());
 
       const auto& v = value_net_.forward(value_params_.data(), mb_obs_, value_cache_);
       double vl = 0.0;
@@ -235,7 +384,8 @@ void Trainer::update(IterationStats& stats) {
         mb_grad_v_(0, j) = scale * grad;
       }
       value_grad_.setZero();
-      value_net_.backward(value_params_.data(), mb_obs_, value_cache_, mb_grad_v_, value_grad_.data());
+      value_net_.backward(value_params_.data(), mb_obs_, value_cache_, mb_grad_v_,
+                          value_grad_.data());
       grad_norm += nn::clip_global_norm({&policy_grad_, &value_grad_}, config_.max_grad_norm);
       policy_adam_.step(policy_.params(), policy_grad_, lr);
       value_adam_.step(value_params_, value_grad_, lr);
@@ -257,10 +407,12 @@ void Trainer::update(IterationStats& stats) {
   check_finite("policy loss", stats.policy_loss);
   check_finite("value loss", stats.value_loss);
   check_finite("gradient norm", stats.grad_norm);
-  POSA_REQUIRE(policy_.params().allFinite(), "iteration " + std::to_string(iteration_ + 1) +
-                                                 ": policy parameters are not finite; the last good checkpoint is kept");
-  POSA_REQUIRE(value_params_.allFinite(), "iteration " + std::to_string(iteration_ + 1) +
-                                              ": value parameters are not finite; the last good checkpoint is kept");
+  POSA_REQUIRE(policy_.params().allFinite(),
+               "iteration " + std::to_string(iteration_ + 1) +
+                   ": policy parameters are not finite; the last good checkpoint is kept");
+  POSA_REQUIRE(value_params_.allFinite(),
+               "iteration " + std::to_string(iteration_ + 1) +
+                   ": value parameters are not finite; the last good checkpoint is kept");
 }
 
 IterationStats Trainer::iterate() {
@@ -270,8 +422,11 @@ IterationStats Trainer::iterate() {
   collect_rollout(stats);
   compute_advantages();
   stats.explained_variance = explained_variance(values_, returns_);
+  compute_baselines(stats);
   update(stats);
-  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  update_critic_and_partition(stats);
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   ++iteration_;
   total_steps_ += config_.batch_size();
   wall_s_ += seconds;
@@ -279,6 +434,7 @@ IterationStats Trainer::iterate() {
   stats.total_steps = total_steps_;
   stats.wall_s = wall_s_;
   stats.sps = static_cast<double>(config_.batch_size()) / seconds;
+  // The partition the next rollout samples under.
   stats.subspaces = policy_.partition().num_blocks();
   stats.partition = policy_.partition().to_string();
   return stats;
@@ -311,6 +467,14 @@ io::Checkpoint Trainer::checkpoint() const {
     value_net_.save(w, value_params_.data());
     value_adam_.save(w);
     ck.set("value", w.take());
+  }
+  if (critic_) {
+    io::ByteWriter w;
+    critic_->save(w, critic_params_.data());
+    critic_adam_->save(w);
+    w.put<std::uint8_t>(learner_ ? 1 : 0);
+    if (learner_) learner_->save(w);
+    ck.set("critic", w.take());
   }
   {
     io::ByteWriter w;
@@ -355,6 +519,17 @@ std::unique_ptr<Trainer> Trainer::from_checkpoint(const io::Checkpoint& ck) {
     io::ByteReader r(ck.get("value"), "checkpoint section 'value'");
     t->value_net_.load(r, t->value_params_.data());
     t->value_adam_.load(r);
+    r.expect_end();
+  }
+  if (t->critic_) {
+    io::ByteReader r(ck.get("critic"), "checkpoint section 'critic'");
+    t->critic_->load(r, t->critic_params_.data());
+    t->critic_adam_->load(r);
+    const bool has_learner = r.get<std::uint8_t>() != 0;
+    POSA_REQUIRE(
+        has_learner == (t->learner_ != nullptr),
+        "checkpoint section 'critic': partition learner state does not match the configuration");
+    if (t->learner_) t->learner_->load(r);
     r.expect_end();
   }
   {

@@ -7,21 +7,38 @@
 
 namespace posa::estimator {
 
-SurrogateStats clipped_surrogate(const Eigen::Ref<const Matrix>& logp_new, const Eigen::Ref<const Matrix>& logp_old,
-                                 const Eigen::Ref<const Matrix>& advantages, double clip, Matrix& grad_logp) {
+SurrogateStats unified_surrogate(const Eigen::Ref<const Matrix>& logp_new,
+                                 const Eigen::Ref<const Matrix>& logp_old,
+                                 const Eigen::Ref<const Matrix>& advantages, double clip,
+                                 const ControlVariate& cv, Matrix& grad_logp,
+                                 Matrix* grad_reparam) {
   const Index k = logp_new.rows();
   const Index batch = logp_new.cols();
   POSA_REQUIRE(logp_old.rows() == k && logp_old.cols() == batch && advantages.rows() == k &&
                    advantages.cols() == batch && batch > 0,
                "surrogate inputs must all be K x B with B > 0");
+  const bool with_cv = cv.action_grad != nullptr;
+  if (with_cv) {
+    POSA_REQUIRE(cv.partition != nullptr && cv.reparam_point != nullptr && grad_reparam != nullptr,
+                 "the control variate needs a partition, f(theta) and an output for its gradient");
+    const Index m = cv.partition->num_dims();
+    POSA_REQUIRE(cv.partition->num_blocks() == k,
+                 "the control variate's partition must have K blocks");
+    POSA_REQUIRE(cv.action_grad->rows() == m && cv.action_grad->cols() == batch &&
+                     cv.reparam_point->rows() == m && cv.reparam_point->cols() == batch,
+                 "the control variate's action gradient and f(theta) must be act_dim x B");
+    grad_reparam->resize(m, batch);
+  }
   grad_logp.resize(k, batch);
-  double total = 0.0, kl = 0.0;
+  double total = 0.0, cv_total = 0.0, kl = 0.0;
   long clipped = 0;
   const double lo = 1.0 - clip, hi = 1.0 + clip;
+  const double inv_b = 1.0 / static_cast<double>(batch);
   for (Index b = 0; b < batch; ++b) {
     double joint_log_ratio = 0.0;
     for (Index j = 0; j < k; ++j) {
-      const double log_ratio = static_cast<double>(logp_new(j, b)) - static_cast<double>(logp_old(j, b));
+      const double log_ratio =
+          static_cast<double>(logp_new(j, b)) - static_cast<double>(logp_old(j, b));
       const double rho = std::exp(log_ratio);
       const double a = advantages(j, b);
       const double unclipped = rho * a;
@@ -31,17 +48,37 @@ SurrogateStats clipped_surrogate(const Eigen::Ref<const Matrix>& logp_new, const
       // on the side that would improve the objective (gradient zero).
       const bool use_unclipped = unclipped <= clipped_value;
       total += use_unclipped ? unclipped : clipped_value;
-      grad_logp(j, b) = use_unclipped ? static_cast<Scalar>(-unclipped / static_cast<double>(batch)) : Scalar(0);
-      if (rho < lo || rho > hi) ++clipped;
+      grad_logp(j, b) = use_unclipped ? static_cast<Scalar>(-unclipped * inv_b) : Scalar(0);
+      const bool inside = rho > lo && rho < hi;
+      if (!inside) ++clipped;
+      if (with_cv) {
+        // The control variate switches off with its block's ratio, like the
+        // clipped score term, so the trust region bounds both.
+        const Scalar w = inside ? static_cast<Scalar>(-inv_b) : Scalar(0);
+        for (int d : cv.partition->block(static_cast<int>(j))) {
+          const Scalar g = (*cv.action_grad)(d, b);
+          (*grad_reparam)(d, b) = w * g;
+          if (inside)
+            cv_total += static_cast<double>(g) * static_cast<double>((*cv.reparam_point)(d, b));
+        }
+      }
       joint_log_ratio += log_ratio;
     }
     kl += std::expm1(joint_log_ratio) - joint_log_ratio;
   }
   SurrogateStats s;
-  s.loss = -total / static_cast<double>(batch);
+  s.cv_term = cv_total * inv_b;
+  s.loss = -(total + cv_total) * inv_b;
   s.clip_frac = static_cast<double>(clipped) / static_cast<double>(k * batch);
-  s.approx_kl = kl / static_cast<double>(batch);
+  s.approx_kl = kl * inv_b;
   return s;
+}
+
+SurrogateStats clipped_surrogate(const Eigen::Ref<const Matrix>& logp_new,
+                                 const Eigen::Ref<const Matrix>& logp_old,
+                                 const Eigen::Ref<const Matrix>& advantages, double clip,
+                                 Matrix& grad_logp) {
+  return unified_surrogate(logp_new, logp_old, advantages, clip, {}, grad_logp, nullptr);
 }
 
 }  // namespace posa::estimator

@@ -7,6 +7,8 @@
 #include <string>
 #include <vector>
 
+#include "posa/partition/learner.hpp"
+
 namespace posa::algo {
 
 struct TrainConfig {
@@ -44,7 +46,28 @@ struct TrainConfig {
   std::vector<long> value_hidden{64, 64};
   std::string activation = "tanh";
   double init_log_std = 0.0;
-  std::string covariance = "diag";
+
+  // estimator (ESTIMATORS.md); empty = the preset's choice. A run's
+  // config.json holds the resolved values.
+  std::string subspaces;   // K, "auto" or "true"
+  std::string baseline;    // none, rb or stein
+  std::string covariance;  // diag or block
+
+  // wide & deep advantage critic (presets with a baseline or a learned partition)
+  std::vector<long> critic_hidden{64, 64};  // state network and deep network
+  long critic_fm = 8;                       // factorization-machine latent size n_fm
+  int critic_epochs = 5;
+  int critic_minibatches = 32;
+  double critic_lr = 1e-3;
+  double critic_weight_decay = 1e-4;  // L2
+
+  // partition learning (learned partitions)
+  std::string partition_method = partition::split_method_name(partition::LearnerConfig{}.method);
+  double partition_tau = partition::LearnerConfig{}.tau;
+  double partition_smoothing = partition::LearnerConfig{}.smoothing;
+  int partition_warmup = partition::LearnerConfig{}.warmup;
+  int partition_patience = partition::LearnerConfig{}.patience;
+  std::string partition_statistic = "abs-of-mean";  // how V(s) V(s)^T is averaged over the batch
 
   [[nodiscard]] int steps_per_env() const { return steps_per_iteration / num_envs; }
   [[nodiscard]] int batch_size() const { return steps_per_env() * num_envs; }

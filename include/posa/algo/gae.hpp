@@ -16,14 +16,15 @@ namespace posa::algo {
 struct GaeInput {
   // All N x T, column t = step t.
   const MatrixD* rewards = nullptr;
-  const MatrixD* values = nullptr;           // V(s_t)
-  const MatrixD* final_values = nullptr;     // V(final observation) where truncated_t, else unused
+  const MatrixD* values = nullptr;        // V(s_t)
+  const MatrixD* final_values = nullptr;  // V(final observation) where truncated_t, else unused
   const MatrixT<std::uint8_t>* terminated = nullptr;
   const MatrixT<std::uint8_t>* truncated = nullptr;
-  const VectorD* last_values = nullptr;      // V(s_T): the observations after the last step (N)
+  const VectorD* last_values = nullptr;  // V(s_T): the observations after the last step (N)
 };
 
 // Writes advantages and returns (= advantages + values), both N x T.
-void compute_gae(const GaeInput& in, double gamma, double lambda, MatrixD& advantages, MatrixD& returns);
+void compute_gae(const GaeInput& in, double gamma, double lambda, MatrixD& advantages,
+                 MatrixD& returns);
 
 }  // namespace posa::algo

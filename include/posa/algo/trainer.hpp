@@ -9,9 +9,13 @@
 #include <memory>
 
 #include "posa/algo/config.hpp"
+#include "posa/critic/wide_deep.hpp"
 #include "posa/env/normalize.hpp"
 #include "posa/env/vec_env.hpp"
+#include "posa/estimator/baselines.hpp"
+#include "posa/estimator/preset.hpp"
 #include "posa/nn/adam.hpp"
+#include "posa/partition/learner.hpp"
 #include "posa/policy/gaussian_policy.hpp"
 
 namespace posa::io {
@@ -23,12 +27,16 @@ namespace posa::algo {
 struct IterationStats {
   long iteration = 0;
   long total_steps = 0;
-  double wall_s = 0.0;       // training time so far, over all sessions of the run
-  double sps = 0.0;          // environment steps per second in this iteration
+  double wall_s = 0.0;               // training time so far, over all sessions of the run
+  double sps = 0.0;                  // environment steps per second in this iteration
   double episode_return_mean = 0.0;  // raw returns of the episodes that ended in this iteration
   long episodes = 0;
   double policy_loss = 0.0, value_loss = 0.0, entropy = 0.0, approx_kl = 0.0, clip_frac = 0.0;
   double explained_variance = 0.0, learning_rate = 0.0, grad_norm = 0.0;
+  // The advantage critic (NaN for presets without one): its MSE on the
+  // batch after fitting, and how much of Ahat's variance it explained
+  // before it saw the batch (a held-out figure).
+  double critic_loss = 0.0, critic_explained_variance = 0.0;
   int subspaces = 1;
   std::string partition;
 };
@@ -52,22 +60,37 @@ class Trainer {
 
   [[nodiscard]] const policy::GaussianPolicy& policy() const { return policy_; }
   [[nodiscard]] const env::ObsNormalizer& obs_normalizer() const { return obs_norm_; }
+  [[nodiscard]] const estimator::EstimatorSpec& estimator() const { return spec_; }
+  // The partition learner (null unless the partition is learned).
+  [[nodiscard]] const partition::PartitionLearner* partition_learner() const {
+    return learner_.get();
+  }
 
  private:
   void collect_rollout(IterationStats& stats);
   void compute_advantages();
   void update(IterationStats& stats);
+  void compute_baselines(IterationStats& stats);
+  void update_critic_and_partition(IterationStats& stats);
+  void resize_block_buffers();
   void normalize_current_obs();
   void check_finite(const char* what, double value) const;
 
   TrainConfig config_;
   env::VecEnv venv_;
+  estimator::EstimatorSpec spec_;
   policy::GaussianPolicy policy_;
   nn::Mlp value_net_;
   Vector value_params_;
   nn::Adam policy_adam_, value_adam_;
   env::ObsNormalizer obs_norm_;
   env::RewardScaler reward_scaler_;
+  // The advantage critic and the partition learner, when the preset uses them.
+  std::unique_ptr<critic::WideDeepCritic> critic_;
+  Vector critic_params_;
+  std::unique_ptr<nn::Adam> critic_adam_;
+  std::unique_ptr<critic::CriticFitter> critic_fitter_;
+  std::unique_ptr<partition::PartitionLearner> learner_;
   Rng rng_;
   long iteration_ = 0;
   long total_steps_ = 0;
@@ -75,8 +98,12 @@ class Trainer {
   bool started_ = false;
 
   // Rollout storage, sized once. Sample index = t * N + env.
-  Matrix obs_now_;             // normalised current observations, obs_dim x N
-  Matrix obs_buf_, act_buf_, xi_buf_, logp_buf_;
+  Matrix obs_now_;  // normalised current observations, obs_dim x N
+  Matrix obs_buf_, act_buf_, xi_buf_, logp_buf_, mean_buf_;
+  Matrix base_buf_, qgrad_buf_;  // per-block baselines (K x batch) and dQ/da (stein)
+  estimator::BaselineWorkspace base_ws_;
+  estimator::RowVector q_row_;
+  MatrixD hessian_;
   MatrixD rewards_, values_, final_values_, advantages_, returns_;
   MatrixT<std::uint8_t> terminated_, truncated_;
   VectorD last_values_, scaled_rewards_;
@@ -88,6 +115,7 @@ class Trainer {
   std::vector<Index> perm_;
   // Minibatch storage.
   Matrix mb_obs_, mb_act_, mb_logp_old_, mb_logp_new_, mb_adv_, mb_grad_logp_, mb_grad_v_;
+  Matrix mb_xi_, mb_qgrad_, mb_f_, mb_grad_f_, factor_;
   Vector mb_ret_, mb_val_old_;
   Vector policy_grad_, value_grad_;
   std::vector<double> episode_returns_;

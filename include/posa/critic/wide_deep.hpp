@@ -1,0 +1,145 @@
+#pragma once
+// The wide & deep advantage critic of ESTIMATORS.md:
+//   Q(s, a) = beta_1 A_wide(s, a) + beta_2 A_deep(s, a)
+//   A_wide  = w0(s) + w1(s)^T a + 1/2 sum_i d_i(s) a_i^2 + sum_{i<j} (V(s) V(s)^T)_ij a_i a_j
+//   A_deep  = an MLP on [s, a]
+// w0, w1, d and the factorization-machine factor V (m x n_fm) are heads of
+// one state network. The off-diagonal part of beta_1 V V^T is the critic's
+// action Hessian (the deep part's is left out on purpose: it is noisy), which
+// the partition learner turns into blocks.
+//
+// Like nn::Mlp this is an architecture only: every operation takes a flat
+// parameter block of num_params() values, laid out as
+//   [state network | deep network | beta_1, beta_2]
+// with the state network's output rows ordered [w0 | w1 (m) | d (m) | V (m x n_fm, column-major)].
+
+#include <vector>
+
+#include "posa/core/rng.hpp"
+#include "posa/core/types.hpp"
+#include "posa/nn/adam.hpp"
+#include "posa/nn/mlp.hpp"
+
+namespace posa::io {
+class ByteWriter;
+class ByteReader;
+}  // namespace posa::io
+
+namespace posa::critic {
+
+struct WideDeepConfig {
+  Index obs_dim = 0;
+  Index act_dim = 0;
+  std::vector<Index> state_hidden{64, 64};
+  std::vector<Index> deep_hidden{64, 64};
+  Index n_fm = 4;  // latent size of the factorization machine
+  nn::Activation activation = nn::Activation::kTanh;
+};
+
+template <class T>
+class WideDeepCriticT {
+ public:
+  using Mat = MatrixT<T>;
+  using Vec = VectorT<T>;
+  using RowVec = Eigen::Matrix<T, 1, Eigen::Dynamic>;
+
+  // Intermediate results of one forward pass. Reusing a Cache for batches
+  // of one size allocates nothing after the first call.
+  struct Cache {
+    typename nn::MlpT<T>::Cache state_net, deep_net;
+    Mat deep_input;  // [s; a], (obs_dim + act_dim) x batch
+    Mat vta;         // V(s)^T a per sample, n_fm x batch
+    RowVec wide, deep, q;
+    Mat heads_grad, deep_grad, deep_input_grad;  // scratch for backward
+    RowVec wide_scale;                           // beta_1 grad_q, scratch for backward
+    RowVec ones;                                 // grad_q of action_gradient
+    Vec deep_param_scratch;  // the deep net's unwanted parameter gradient when none is asked for
+  };
+
+  explicit WideDeepCriticT(const WideDeepConfig& config);
+
+  [[nodiscard]] const WideDeepConfig& config() const { return config_; }
+  [[nodiscard]] Index obs_dim() const { return config_.obs_dim; }
+  [[nodiscard]] Index act_dim() const { return config_.act_dim; }
+  [[nodiscard]] Index n_fm() const { return config_.n_fm; }
+  [[nodiscard]] Index num_params() const;
+
+  // Orthogonal hidden layers (gain sqrt 2), small output layers, beta = (-1, 1)
+  // (the wide part starts concave in the action; see the source).
+  void init(T* params, Rng& rng) const;
+
+  // Q for obs (obs_dim x batch) and act (act_dim x batch); 1 x batch,
+  // valid until the next forward with this cache.
+  const RowVec& forward(const T* params, const Eigen::Ref<const Mat>& obs,
+                        const Eigen::Ref<const Mat>& act, Cache& cache) const;
+
+  // Backward pass for the forward pass recorded in cache (same obs, act).
+  // grad_q = dLoss/dQ (1 x batch). Parameter gradients are ADDED to
+  // grad_params (may be null); grad_action (may be null) receives dLoss/da.
+  void backward(const T* params, const Eigen::Ref<const Mat>& obs, const Eigen::Ref<const Mat>& act,
+                Cache& cache, const Eigen::Ref<const RowVec>& grad_q, T* grad_params,
+                Mat* grad_action) const;
+
+  // dQ/da at each column (act_dim x batch): a forward and an input-gradient pass.
+  void action_gradient(const T* params, const Eigen::Ref<const Mat>& obs,
+                       const Eigen::Ref<const Mat>& act, Cache& cache, Mat& grad_action) const;
+
+  // beta_1 V(s) V(s)^T for column b of the last forward in cache (act_dim x act_dim):
+  // the wide part's off-diagonal action Hessian at that state.
+  void interaction(const T* params, const Cache& cache, Index b, Mat& out) const;
+
+  // Adds sum over the batch of the last forward of |offdiag(V(s) V(s)^T)|
+  // to sum (act_dim x act_dim, diagonal left untouched): the Hessian
+  // statistic that partition learning aggregates.
+  void accumulate_abs_interaction(const Cache& cache, MatrixD& sum) const;
+
+  // Architecture and parameters; load() checks that the architecture matches.
+  void save(io::ByteWriter& out, const T* params) const;
+  void load(io::ByteReader& in, T* params) const;
+
+  [[nodiscard]] const nn::MlpT<T>& state_network() const { return state_net_; }
+  [[nodiscard]] const nn::MlpT<T>& deep_network() const { return deep_net_; }
+
+ private:
+  WideDeepConfig config_;
+  nn::MlpT<T> state_net_;
+  nn::MlpT<T> deep_net_;
+};
+
+using WideDeepCritic = WideDeepCriticT<Scalar>;
+
+// Regression of the critic on (s, a, target) by minibatch MSE with Adam;
+// the Adam's weight decay is the L2 decay. Buffers sized once per batch size.
+struct CriticFitConfig {
+  int epochs = 5;
+  int minibatches = 32;
+  double learning_rate = 1e-3;
+  double max_grad_norm = 10.0;  // <= 0: no clipping
+};
+
+class CriticFitter {
+ public:
+  CriticFitter(const WideDeepCritic& critic, CriticFitConfig config);
+
+  // Fits params on obs (obs_dim x B), act (act_dim x B), target (B), with
+  // the minibatch order drawn from rng. Returns the mean squared error over
+  // the last epoch's minibatches (before each step).
+  double fit(Vector& params, nn::Adam& adam, const Eigen::Ref<const Matrix>& obs,
+             const Eigen::Ref<const Matrix>& act, const Eigen::Ref<const Vector>& target, Rng& rng);
+
+  // Mean squared error of the critic on a batch (no update).
+  double mse(const Vector& params, const Eigen::Ref<const Matrix>& obs,
+             const Eigen::Ref<const Matrix>& act, const Eigen::Ref<const Vector>& target);
+
+ private:
+  const WideDeepCritic& critic_;
+  CriticFitConfig config_;
+  WideDeepCritic::Cache cache_;
+  WideDeepCritic::Cache eval_cache_;  // mse() on whole batches leaves the minibatch buffers alone
+  Matrix mb_obs_, mb_act_;
+  Eigen::Matrix<Scalar, 1, Eigen::Dynamic> mb_target_, grad_q_;
+  Vector grad_;
+  std::vector<Index> perm_;
+};
+
+}  // namespace posa::critic

@@ -1,0 +1,68 @@
+#pragma once
+// The variance instrument of ESTIMATORS.md, "Verification": on a quadratic
+// task (whose policy gradient is known in closed form), a fixed policy and
+// fixed states, many independent action draws give many single-batch
+// gradient estimates per estimator; their mean against the true gradient is
+// the bias, their spread the variance.
+
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "posa/env/normalize.hpp"
+#include "posa/env/quadratic.hpp"
+#include "posa/policy/gaussian_policy.hpp"
+
+namespace posa::estimator {
+
+enum class CriticKind {
+  kOracle,  // Q = the true reward r(s, a)
+  kFitted,  // the wide & deep critic fitted on independent samples of the policy
+  kWrong,   // a deliberately misspecified quadratic (wrong Hessian, target and scale)
+};
+CriticKind parse_critic_kind(const std::string& name);  // oracle, fitted, wrong
+const char* critic_kind_name(CriticKind k);
+
+struct VarianceConfig {
+  std::vector<std::string> estimators{"ppo", "gadb", "adfb", "asdg"};
+  CriticKind critic = CriticKind::kOracle;
+  int repeats = 1000;  // independent action draws (gradient estimates) per estimator
+  int batch = 64;      // fixed states; one action each per draw
+  std::uint64_t seed = 1;
+  std::string subspaces;  // override for every estimator (empty: each preset's own)
+  // The fitted critic: samples drawn from the policy on fresh states.
+  int fit_samples = 16384;
+  int fit_epochs = 30;
+  // Drops the stein estimators' L_cv term: a deliberately biased variant,
+  // to show that the instrument detects a bias when there is one.
+  bool omit_stein_correction = false;
+  // Policy to measure (fresh if null) and the normaliser its observations
+  // pass through (none if null).
+  const policy::GaussianPolicy* policy = nullptr;
+  const env::ObsNormalizer* obs_normalizer = nullptr;
+};
+
+struct EstimatorVariance {
+  std::string name;
+  int subspaces = 1;
+  std::string partition;
+  std::string baseline, covariance;
+  double bias_rel = 0.0;          // ||mean(g_hat) - g_true|| / ||g_true||
+  double bias_se = 0.0;           // its standard error: sqrt(tr Cov(g_hat) / R) / ||g_true||
+  double var_rel = 0.0;           // E||g_hat - g_true||^2 / ||g_true||^2
+  double var_ratio_to_ppo = 0.0;  // NaN when ppo is not measured
+  double grad_norm = 0.0;         // ||g_true||
+};
+
+struct VarianceReport {
+  std::string env;
+  std::string critic;
+  std::vector<EstimatorVariance> estimators;
+};
+
+// Runs the measurement on the quadratic task `task` (an Error for anything
+// but a quadratic task); env_id is only reported.
+VarianceReport measure_variance(const std::string& env_id, const env::QuadraticTask& task,
+                                const VarianceConfig& config);
+
+}  // namespace posa::estimator

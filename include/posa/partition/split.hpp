@@ -1,0 +1,71 @@
+#pragma once
+// Splitting the action dims into blocks from a graph of interaction
+// weights (ESTIMATORS.md, "Learning the partition"): w(i, j) >= 0 says how
+// strongly dims i and j interact; a good split keeps heavy edges inside
+// blocks. Exact minimum K-cut is hard, so several heuristics are offered.
+//
+// Every function here is deterministic: the same matrix gives the same
+// partition on every run (ties are broken by dim index, and the spectral
+// method's k-means draws from a fixed internal seed).
+
+#include <string>
+
+#include "posa/core/types.hpp"
+#include "posa/partition/partition.hpp"
+
+namespace posa::partition {
+
+enum class SplitMethod {
+  // The source paper's procedure: single linkage (Kruskal), merging along
+  // the heaviest edges until K components remain. Prone to chaining: one
+  // heavy spurious edge joins two blocks, a weakly tied dim stays alone.
+  kGreedy,
+  // Agglomeration by the mean edge weight between groups (UPGMA): one
+  // spurious edge barely moves a mean, so it does not chain.
+  kAverageLinkage,
+  // Normalized spectral clustering (Ng, Jordan & Weiss 2001): the K
+  // leading eigenvectors of D^-1/2 W D^-1/2, rows scaled to unit length,
+  // grouped by k-means (k-means++ seeding, several restarts). Approximates
+  // the normalized cut, which favours balanced blocks.
+  kSpectral,
+  // Splitting algorithm for minimum K-cut (Saran & Vazirani 1995): split
+  // the block whose Stoer-Wagner minimum cut is lightest until K blocks
+  // remain; a (2 - 2/K)-approximation of the minimum K-cut.
+  kRecursiveCut,
+};
+
+// "greedy", "average", "spectral" or "mincut"; anything else is an Error
+// listing these.
+SplitMethod parse_split_method(const std::string& name);
+const char* split_method_name(SplitMethod method);
+// The accepted names, for help texts: "greedy, average, spectral, mincut".
+const char* split_method_choices();
+
+// K-way split of a symmetric non-negative weight matrix w (m x m; the
+// diagonal is ignored) into exactly k non-empty blocks, 1 <= k <= m.
+// w may be asymmetric by float rounding (the mean of the two triangles is
+// used); a real asymmetry, a negative or non-finite entry is an Error.
+Partition split(const MatrixD& w, int k, SplitMethod method);
+
+// The number of blocks the graph suggests: edges not heavier than
+// tau * median(off-diagonal w) are dropped and K is the number of connected
+// components of what is left (so always in [1, m]). With tau = 0 exactly
+// the zero-weight edges are dropped.
+int auto_k(const MatrixD& w, double tau);
+
+// Adjusted Rand index (Hubert & Arabie 1985) between two partitions of the
+// same dims: 1 when they group the dims identically, about 0 (it can be
+// negative) for unrelated groupings. Pairs of identical trivial partitions
+// (both one block, or both singletons), where the index is 0/0, give 1.
+double adjusted_rand_index(const Partition& a, const Partition& b);
+
+// Weight of the edges between different blocks over the total off-diagonal
+// weight (0 when w has no weight): the share of interaction a partition
+// ignores.
+double cut_fraction(const MatrixD& w, const Partition& p);
+
+// The checks split() and auto_k() apply to w, for callers that validate
+// up front; `what` names the matrix in the message.
+void check_weights(const MatrixD& w, const std::string& what);
+
+}  // namespace posa::partition

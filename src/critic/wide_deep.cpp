@@ -1,0 +1,392 @@
+#include "posa/critic/wide_deep.hpp"
+
+#include <cmath>
+#include <cstdint>
+#include <numbers>
+#include <numeric>
+#include <string>
+#include <utility>
+
+#include "posa/core/error.hpp"
+#include "posa/io/bytes.hpp"
+
+namespace posa::critic {
+
+namespace {
+
+// Runs before the networks are built, so that a bad size is reported in the
+// critic's terms rather than as a network-shape error.
+const WideDeepConfig& validated(const WideDeepConfig& c) {
+  POSA_REQUIRE(c.obs_dim > 0,
+               "critic observation size must be positive, got " + std::to_string(c.obs_dim));
+  POSA_REQUIRE(c.act_dim > 0,
+               "critic action size must be positive, got " + std::to_string(c.act_dim));
+  POSA_REQUIRE(c.n_fm > 0,
+               "critic factorization size (n_fm) must be positive, got " + std::to_string(c.n_fm));
+  return c;
+}
+
+// Rows of the state network's output: w0, w1, d, then V column by column.
+Index num_heads(const WideDeepConfig& c) {
+  return 1 + 2 * c.act_dim + c.act_dim * c.n_fm;
+}
+
+std::string sizes_text(const std::vector<std::int64_t>& sizes) {
+  if (sizes.empty()) return "none";
+  std::string s;
+  for (size_t i = 0; i < sizes.size(); ++i) {
+    if (i > 0) s += 'x';
+    s += std::to_string(sizes[i]);
+  }
+  return s;
+}
+
+std::string activation_text(std::int32_t a) {
+  if (a == static_cast<std::int32_t>(nn::Activation::kTanh) ||
+      a == static_cast<std::int32_t>(nn::Activation::kRelu))
+    return nn::activation_name(static_cast<nn::Activation>(a));
+  return "unknown (" + std::to_string(a) + ")";
+}
+
+void put_sizes(io::ByteWriter& out, const std::vector<Index>& sizes) {
+  out.put<std::uint64_t>(sizes.size());
+  for (Index s : sizes) out.put<std::int64_t>(s);
+}
+
+void check_sizes(io::ByteReader& in, const std::vector<Index>& expected, const char* what) {
+  const auto n = in.get<std::uint64_t>();
+  // A corrupted count must not make us reserve an absurd vector.
+  POSA_REQUIRE(n <= in.remaining() / sizeof(std::int64_t),
+               in.what() + " is truncated or corrupted (a length exceeds the data)");
+  std::vector<std::int64_t> got(static_cast<size_t>(n));
+  for (auto& g : got) g = in.get<std::int64_t>();
+  const std::vector<std::int64_t> want(expected.begin(), expected.end());
+  POSA_REQUIRE(got == want, in.what() + ": critic " + what + " hidden sizes " + sizes_text(got) +
+                                ", expected " + sizes_text(want));
+}
+
+void check_size(io::ByteReader& in, Index expected, const char* what) {
+  const auto got = in.get<std::int64_t>();
+  POSA_REQUIRE(got == expected, in.what() + ": critic " + what + " " + std::to_string(got) +
+                                    ", expected " + std::to_string(expected));
+}
+
+}  // namespace
+
+template <class T>
+WideDeepCriticT<T>::WideDeepCriticT(const WideDeepConfig& config)
+    : config_(validated(config)),
+      state_net_(config_.obs_dim, config_.state_hidden, num_heads(config_), config_.activation),
+      deep_net_(config_.obs_dim + config_.act_dim, config_.deep_hidden, 1, config_.activation) {}
+
+template <class T>
+Index WideDeepCriticT<T>::num_params() const {
+  return state_net_.num_params() + deep_net_.num_params() + 2;
+}
+
+template <class T>
+void WideDeepCriticT<T>::init(T* params, Rng& rng) const {
+  // Small output layers start the critic near Q = 0, so the first fit is not
+  // fighting a large random quadratic in the action.
+  const T hidden_gain = static_cast<T>(std::numbers::sqrt2);
+  const T output_gain = T(0.01);
+  state_net_.init_orthogonal(params, rng, hidden_gain, output_gain);
+  deep_net_.init_orthogonal(params + state_net_.num_params(), rng, hidden_gain, output_gain);
+  // beta_1 = -1: V V^T is positive semidefinite, while the advantage of a
+  // policy is concave in the action near its optimum. With beta_1 > 0 the
+  // factorization machine could only express negative interactions by a
+  // long detour through beta_1's sign; measured on Quadratic-m40-k8, the
+  // in-block / cross-block ratio of the fitted interactions is 2.3 with
+  // beta_1 = 1 at the start and 5.7 with beta_1 = -1.
+  params[num_params() - 2] = T(-1);
+  params[num_params() - 1] = T(1);
+}
+
+template <class T>
+const typename WideDeepCriticT<T>::RowVec& WideDeepCriticT<T>::forward(
+    const T* params, const Eigen::Ref<const Mat>& obs, const Eigen::Ref<const Mat>& act,
+    Cache& cache) const {
+  const Index n = obs_dim(), m = act_dim(), k = n_fm();
+  POSA_REQUIRE(obs.rows() == n, "critic observation has " + std::to_string(obs.rows()) +
+                                    " rows, expected " + std::to_string(n));
+  POSA_REQUIRE(act.rows() == m, "critic action has " + std::to_string(act.rows()) +
+                                    " rows, expected " + std::to_string(m));
+  POSA_REQUIRE(act.cols() == obs.cols(), "critic got " + std::to_string(obs.cols()) +
+                                             " observations but " + std::to_string(act.cols()) +
+                                             " actions");
+  const Index batch = obs.cols();
+  const T beta1 = params[num_params() - 2];
+  const T beta2 = params[num_params() - 1];
+
+  const Mat& heads = state_net_.forward(params, obs, cache.state_net);
+  cache.deep_input.resize(n + m, batch);
+  cache.deep_input.topRows(n) = obs;
+  cache.deep_input.bottomRows(m) = act;
+  const Mat& deep =
+      deep_net_.forward(params + state_net_.num_params(), cache.deep_input, cache.deep_net);
+
+  const auto a = act.array();
+  const auto w1 = heads.middleRows(1, m).array();
+  const auto d = heads.middleRows(1 + m, m).array();
+  cache.wide.resize(batch);
+  cache.wide = heads.row(0);
+  cache.wide.array() += (w1 * a).colwise().sum() + T(0.5) * (d * a.square()).colwise().sum();
+  // Factorization machine: sum_{i<j} (V V^T)_ij a_i a_j
+  //   = 1/2 sum_f [ (sum_i V_if a_i)^2 - sum_i (V_if a_i)^2 ],
+  // O(m n_fm) per sample instead of O(m^2).
+  cache.vta.resize(k, batch);
+  for (Index f = 0; f < k; ++f) {
+    const auto va = heads.middleRows(1 + 2 * m + f * m, m).array() * a;
+    cache.vta.row(f) = va.colwise().sum();
+    cache.wide.array() +=
+        T(0.5) * (cache.vta.row(f).array().square() - va.square().colwise().sum());
+  }
+  cache.deep = deep.row(0);
+  cache.q.resize(batch);
+  cache.q = beta1 * cache.wide + beta2 * cache.deep;
+  return cache.q;
+}
+
+template <class T>
+void WideDeepCriticT<T>::backward(const T* params, const Eigen::Ref<const Mat>& obs,
+                                  const Eigen::Ref<const Mat>& act, Cache& cache,
+                                  const Eigen::Ref<const RowVec>& grad_q, T* grad_params,
+                                  Mat* grad_action) const {
+  const Index m = act_dim(), k = n_fm();
+  const Index batch = obs.cols();
+  POSA_REQUIRE(!cache.state_net.out.empty() && cache.q.cols() == batch && act.cols() == batch &&
+                   act.rows() == m && obs.rows() == obs_dim() && cache.deep_input.cols() == batch,
+               "critic backward called without a matching forward pass");
+  POSA_REQUIRE(grad_q.cols() == batch, "critic output gradient has " +
+                                           std::to_string(grad_q.cols()) + " columns, expected " +
+                                           std::to_string(batch));
+  if (grad_params == nullptr && grad_action == nullptr) return;
+  const Index state_params = state_net_.num_params();
+  const T beta1 = params[num_params() - 2];
+  const T beta2 = params[num_params() - 1];
+  const Mat& heads = cache.state_net.out.back();
+  const auto a = act.array();
+
+  cache.wide_scale.resize(batch);
+  cache.wide_scale = beta1 * grad_q;
+  const auto c = cache.wide_scale.array();
+
+  if (grad_params != nullptr) {
+    // dQ/dw0 = beta_1, dQ/dw1_i = beta_1 a_i, dQ/dd_i = beta_1 a_i^2 / 2 and
+    // dQ/dV_if = beta_1 a_i ((V^T a)_f - V_if a_i), the last because the
+    // diagonal i = j is excluded from the pairwise sum.
+    Mat& hg = cache.heads_grad;
+    hg.resize(heads.rows(), batch);
+    hg.row(0) = cache.wide_scale;
+    hg.middleRows(1, m).array() = a.rowwise() * c;
+    hg.middleRows(1 + m, m).array() = T(0.5) * (a.square().rowwise() * c);
+    for (Index f = 0; f < k; ++f) {
+      const auto v = heads.middleRows(1 + 2 * m + f * m, m).array();
+      hg.middleRows(1 + 2 * m + f * m, m).array() =
+          (((-(v * a)).rowwise() + cache.vta.row(f).array()) * a).rowwise() * c;
+    }
+    state_net_.backward(params, obs, cache.state_net, hg, grad_params, nullptr);
+    grad_params[num_params() - 2] += (grad_q.array() * cache.wide.array()).sum();
+    grad_params[num_params() - 1] += (grad_q.array() * cache.deep.array()).sum();
+  }
+
+  T* deep_grad_params = nullptr;
+  if (grad_params != nullptr) {
+    deep_grad_params = grad_params + state_params;
+  } else {
+    // Mlp::backward always produces parameter gradients; give it somewhere
+    // to put them.
+    cache.deep_param_scratch.resize(deep_net_.num_params());
+    cache.deep_param_scratch.setZero();
+    deep_grad_params = cache.deep_param_scratch.data();
+  }
+  cache.deep_grad.resize(1, batch);
+  cache.deep_grad = beta2 * grad_q;
+  deep_net_.backward(params + state_params, cache.deep_input, cache.deep_net, cache.deep_grad,
+                     deep_grad_params, grad_action != nullptr ? &cache.deep_input_grad : nullptr);
+
+  if (grad_action != nullptr) {
+    // dA_wide/da_i = w1_i + d_i a_i + (V V^T a)_i - ||V_i||^2 a_i.
+    Mat& ga = *grad_action;
+    ga.resize(m, batch);
+    ga.array() = heads.middleRows(1, m).array() + heads.middleRows(1 + m, m).array() * a;
+    for (Index f = 0; f < k; ++f) {
+      const auto v = heads.middleRows(1 + 2 * m + f * m, m).array();
+      ga.array() += (v.rowwise() * cache.vta.row(f).array()) - v.square() * a;
+    }
+    ga.array() = ga.array().rowwise() * c;
+    ga += cache.deep_input_grad.bottomRows(m);
+  }
+}
+
+template <class T>
+void WideDeepCriticT<T>::action_gradient(const T* params, const Eigen::Ref<const Mat>& obs,
+                                         const Eigen::Ref<const Mat>& act, Cache& cache,
+                                         Mat& grad_action) const {
+  forward(params, obs, act, cache);
+  cache.ones.resize(obs.cols());
+  cache.ones.setOnes();
+  backward(params, obs, act, cache, cache.ones, nullptr, &grad_action);
+}
+
+template <class T>
+void WideDeepCriticT<T>::interaction(const T* params, const Cache& cache, Index b, Mat& out) const {
+  POSA_REQUIRE(!cache.state_net.out.empty(), "critic interaction needs a forward pass first");
+  const Mat& heads = cache.state_net.out.back();
+  POSA_REQUIRE(b >= 0 && b < heads.cols(), "critic interaction: column " + std::to_string(b) +
+                                               " outside the batch of " +
+                                               std::to_string(heads.cols()));
+  const Index m = act_dim();
+  const Eigen::Map<const Mat> v(heads.col(b).data() + 1 + 2 * m, m, n_fm());
+  out.resize(m, m);
+  out.noalias() = v * v.transpose();
+  out *= params[num_params() - 2];
+}
+
+template <class T>
+void WideDeepCriticT<T>::accumulate_abs_interaction(const Cache& cache, MatrixD& sum) const {
+  POSA_REQUIRE(!cache.state_net.out.empty(),
+               "critic interaction statistic needs a forward pass first");
+  const Index m = act_dim(), k = n_fm();
+  POSA_REQUIRE(sum.rows() == m && sum.cols() == m, "critic interaction sum is " +
+                                                       std::to_string(sum.rows()) + "x" +
+                                                       std::to_string(sum.cols()) + ", expected " +
+                                                       std::to_string(m) + "x" + std::to_string(m));
+  const Mat& heads = cache.state_net.out.back();
+  for (Index b = 0; b < heads.cols(); ++b) {
+    const T* v = heads.col(b).data() + 1 + 2 * m;
+    for (Index j = 0; j < m; ++j) {
+      for (Index i = j + 1; i < m; ++i) {
+        double dot = 0.0;
+        for (Index f = 0; f < k; ++f)
+          dot += static_cast<double>(v[f * m + i]) * static_cast<double>(v[f * m + j]);
+        sum(i, j) += std::abs(dot);
+        sum(j, i) += std::abs(dot);
+      }
+    }
+  }
+}
+
+template <class T>
+void WideDeepCriticT<T>::save(io::ByteWriter& out, const T* params) const {
+  out.put<std::int64_t>(obs_dim());
+  out.put<std::int64_t>(act_dim());
+  out.put<std::int64_t>(n_fm());
+  put_sizes(out, config_.state_hidden);
+  put_sizes(out, config_.deep_hidden);
+  out.put<std::int32_t>(static_cast<std::int32_t>(config_.activation));
+  state_net_.save(out, params);
+  deep_net_.save(out, params + state_net_.num_params());
+  out.put_matrix(Eigen::Map<const Vec>(params + num_params() - 2, 2));
+}
+
+template <class T>
+void WideDeepCriticT<T>::load(io::ByteReader& in, T* params) const {
+  check_size(in, obs_dim(), "observation size");
+  check_size(in, act_dim(), "action size");
+  check_size(in, n_fm(), "factorization size (n_fm)");
+  check_sizes(in, config_.state_hidden, "state network");
+  check_sizes(in, config_.deep_hidden, "deep network");
+  const auto act = in.get<std::int32_t>();
+  POSA_REQUIRE(act == static_cast<std::int32_t>(config_.activation),
+               in.what() + ": critic activation " + activation_text(act) + ", expected " +
+                   nn::activation_name(config_.activation));
+  // Into a copy first: a failure half-way must leave params untouched.
+  Vec loaded(num_params());
+  state_net_.load(in, loaded.data());
+  deep_net_.load(in, loaded.data() + state_net_.num_params());
+  loaded.tail(2) = in.get_matrix<T>(2, 1, "critic beta");
+  Eigen::Map<Vec>(params, num_params()) = loaded;
+}
+
+template class WideDeepCriticT<float>;
+template class WideDeepCriticT<double>;
+
+// --- fitting -----------------------------------------------------------------
+
+CriticFitter::CriticFitter(const WideDeepCritic& critic, CriticFitConfig config)
+    : critic_(critic), config_(config), grad_(Vector::Zero(critic.num_params())) {
+  POSA_REQUIRE(config.epochs > 0,
+               "critic fit epochs must be positive, got " + std::to_string(config.epochs));
+  POSA_REQUIRE(config.minibatches > 0, "critic fit minibatches must be positive, got " +
+                                           std::to_string(config.minibatches));
+  POSA_REQUIRE(std::isfinite(config.learning_rate) && config.learning_rate >= 0,
+               "critic fit learning rate must be finite and non-negative");
+}
+
+namespace {
+
+void check_fit_data(const WideDeepCritic& critic, const Vector& params,
+                    const Eigen::Ref<const Matrix>& obs, const Eigen::Ref<const Matrix>& act,
+                    const Eigen::Ref<const Vector>& target) {
+  POSA_REQUIRE(params.size() == critic.num_params(),
+               "critic fit: " + std::to_string(params.size()) + " parameters, expected " +
+                   std::to_string(critic.num_params()));
+  POSA_REQUIRE(obs.rows() == critic.obs_dim() && act.rows() == critic.act_dim(),
+               "critic fit: observation/action rows " + std::to_string(obs.rows()) + "/" +
+                   std::to_string(act.rows()) + ", expected " + std::to_string(critic.obs_dim()) +
+                   "/" + std::to_string(critic.act_dim()));
+  POSA_REQUIRE(act.cols() == obs.cols() && target.size() == obs.cols(),
+               "critic fit: " + std::to_string(obs.cols()) + " observations, " +
+                   std::to_string(act.cols()) + " actions and " + std::to_string(target.size()) +
+                   " targets");
+}
+
+}  // namespace
+
+double CriticFitter::fit(Vector& params, nn::Adam& adam, const Eigen::Ref<const Matrix>& obs,
+                         const Eigen::Ref<const Matrix>& act,
+                         const Eigen::Ref<const Vector>& target, Rng& rng) {
+  check_fit_data(critic_, params, obs, act, target);
+  const Index batch = obs.cols();
+  POSA_REQUIRE(batch >= config_.minibatches,
+               "critic fit: " + std::to_string(batch) + " samples cannot fill " +
+                   std::to_string(config_.minibatches) + " minibatches");
+  const Index mb = batch / config_.minibatches;
+  mb_obs_.resize(critic_.obs_dim(), mb);
+  mb_act_.resize(critic_.act_dim(), mb);
+  mb_target_.resize(mb);
+  grad_q_.resize(mb);
+  perm_.resize(static_cast<size_t>(batch));
+  std::iota(perm_.begin(), perm_.end(), Index{0});
+  // Loss = mean over the minibatch of (Q - target)^2, without a factor 1/2,
+  // so the reported figure is the loss being minimised.
+  const auto grad_scale = static_cast<Scalar>(2.0 / static_cast<double>(mb));
+  double last_epoch = 0.0;
+  for (int epoch = 0; epoch < config_.epochs; ++epoch) {
+    for (Index i = batch - 1; i > 0; --i)
+      std::swap(perm_[static_cast<size_t>(i)],
+                perm_[static_cast<size_t>(rng.below(static_cast<std::uint64_t>(i + 1)))]);
+    double sum = 0.0;
+    for (int k = 0; k < config_.minibatches; ++k) {
+      for (Index j = 0; j < mb; ++j) {
+        const Index s = perm_[static_cast<size_t>(k * mb + j)];
+        mb_obs_.col(j) = obs.col(s);
+        mb_act_.col(j) = act.col(s);
+        mb_target_[j] = target[s];
+      }
+      grad_q_ = critic_.forward(params.data(), mb_obs_, mb_act_, cache_) - mb_target_;
+      sum += grad_q_.cast<double>().squaredNorm() / static_cast<double>(mb);
+      grad_q_ *= grad_scale;
+      grad_.setZero();
+      critic_.backward(params.data(), mb_obs_, mb_act_, cache_, grad_q_, grad_.data(), nullptr);
+      if (config_.max_grad_norm > 0) nn::clip_global_norm({&grad_}, config_.max_grad_norm);
+      adam.step(params, grad_, config_.learning_rate);
+    }
+    last_epoch = sum / config_.minibatches;
+  }
+  POSA_REQUIRE(std::isfinite(last_epoch) && params.allFinite(),
+               "critic fit diverged (non-finite loss or parameters)");
+  return last_epoch;
+}
+
+double CriticFitter::mse(const Vector& params, const Eigen::Ref<const Matrix>& obs,
+                         const Eigen::Ref<const Matrix>& act,
+                         const Eigen::Ref<const Vector>& target) {
+  check_fit_data(critic_, params, obs, act, target);
+  POSA_REQUIRE(obs.cols() > 0, "critic mse of an empty batch");
+  const auto& q = critic_.forward(params.data(), obs, act, eval_cache_);
+  return (q - target.transpose()).cast<double>().squaredNorm() / static_cast<double>(obs.cols());
+}
+
+}  // namespace posa::critic
