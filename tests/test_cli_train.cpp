@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -17,7 +18,8 @@ namespace fs = std::filesystem;
 using testing::run_cli;
 
 fs::path fresh_dir(const std::string& name) {
-  const fs::path d = fs::temp_directory_path() / ("posa-cli-" + name + "-" + std::to_string(::getpid()));
+  const fs::path d =
+      fs::temp_directory_path() / ("posa-cli-" + name + "-" + std::to_string(::getpid()));
   fs::remove_all(d);
   return d;
 }
@@ -30,10 +32,66 @@ std::vector<std::string> read_lines(const fs::path& p) {
 }
 
 const std::string kSmall =
-    "--env Quadratic-m4-k2 --envs 2 --threads 2 --steps-per-iteration 256 --minibatches 4 --epochs 2 --quiet";
+    "--env Quadratic-m4-k2 --envs 2 --threads 2 --steps-per-iteration 256 --minibatches 4 --epochs "
+    "2 --quiet";
 // Slow enough (about 0.1 s an iteration) to be interrupted part way.
 const std::string kHopper =
-    "--env Hopper-v4 --envs 2 --threads 2 --steps-per-iteration 512 --minibatches 8 --epochs 4 --quiet --seed 4";
+    "--env Hopper-v4 --envs 2 --threads 2 --steps-per-iteration 512 --minibatches 8 --epochs 4 "
+    "--quiet --seed 4";
+
+TEST(CliTrain, AsdgLogsItsCriticAndQuotesThePartition) {
+  const fs::path d = fresh_dir("asdg");
+  const auto r = run_cli(
+      "train --env Quadratic-m6-k2 --envs 2 --threads 2 --steps-per-iteration 256 --minibatches 4 "
+      "--epochs 2 --quiet --estimator asdg --subspaces 2 --partition-warmup 0 "
+      "--partition-patience 1 --steps 768 --out " +
+      d.string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const auto rows = read_lines(d / "progress.csv");
+  ASSERT_EQ(rows.size(), 4u);
+  const auto& last = rows.back();
+  // A two-block partition of six dims holds commas, so its field is quoted
+  // and every row still has exactly as many fields as the header.
+  const auto q = last.find('"');
+  ASSERT_NE(q, std::string::npos) << last;
+  EXPECT_EQ(last.back(), '"') << last;
+  EXPECT_NE(last.find('|', q), std::string::npos) << last;
+  // Before the quoted field: the header's columns but the last, each ending in a comma.
+  const auto header_fields = std::count(rows[0].begin(), rows[0].end(), ',');
+  EXPECT_EQ(std::count(last.begin(), last.begin() + static_cast<long>(q), ','), header_fields)
+      << last;
+  // critic_loss (the ninth column) is filled in for a preset with a critic.
+  std::vector<std::string> fields;
+  std::stringstream ss(last.substr(0, q));
+  for (std::string f; std::getline(ss, f, ',');) fields.push_back(f);
+  ASSERT_GT(fields.size(), 8u);
+  EXPECT_FALSE(fields[8].empty()) << last;
+  EXPECT_GT(std::stod(fields[8]), 0.0) << last;
+  std::ifstream cfg_in(d / "config.json");
+  const auto cfg = nlohmann::json::parse(cfg_in);
+  EXPECT_EQ(cfg["estimator"], "asdg");
+  EXPECT_EQ(cfg["baseline"], "rb");
+  EXPECT_EQ(cfg["covariance"], "block");
+  EXPECT_EQ(cfg["subspaces"], "2");
+}
+
+TEST(CliVariance, PrintsTheTableAsJson) {
+  const auto r = run_cli("variance --env Quadratic-m6-k2 --repeats 50 --batch 8 --json");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const auto j = nlohmann::json::parse(r.output);
+  EXPECT_EQ(j["env"], "Quadratic-m6-k2");
+  EXPECT_EQ(j["critic"], "oracle");
+  ASSERT_EQ(j["estimators"].size(), 4u);
+  for (const auto& e : j["estimators"]) {
+    for (const char* key : {"name", "bias_rel", "bias_se", "var_rel", "var_ratio_to_ppo"})
+      EXPECT_TRUE(e.contains(key)) << key;
+  }
+  EXPECT_EQ(j["estimators"][0]["name"], "ppo");
+  EXPECT_DOUBLE_EQ(j["estimators"][0]["var_ratio_to_ppo"].get<double>(), 1.0);
+  const auto bad = run_cli("variance --env Hopper-v4");
+  EXPECT_NE(bad.exit_code, 0);
+  EXPECT_NE(bad.output.find("Quadratic"), std::string::npos) << bad.output;
+}
 
 TEST(CliTrain, WritesTheRunDirectoryAndResumesToTheSameRows) {
   const fs::path a = fresh_dir("a"), b = fresh_dir("b");
@@ -42,9 +100,9 @@ TEST(CliTrain, WritesTheRunDirectoryAndResumesToTheSameRows) {
   EXPECT_TRUE(fs::exists(a / "checkpoint.posa"));
   const auto rows = read_lines(a / "progress.csv");
   ASSERT_EQ(rows.size(), 7u);  // header + 6 iterations
-  for (const char* col : {"iteration", "total_steps", "wall_s", "sps", "episode_return_mean", "episodes",
-                          "policy_loss", "value_loss", "critic_loss", "approx_kl", "clip_frac", "entropy",
-                          "subspaces", "partition"})
+  for (const char* col : {"iteration", "total_steps", "wall_s", "sps", "episode_return_mean",
+                          "episodes", "policy_loss", "value_loss", "critic_loss", "approx_kl",
+                          "clip_frac", "entropy", "subspaces", "partition"})
     EXPECT_NE(rows[0].find(col), std::string::npos) << col;
   std::ifstream cfg_in(a / "config.json");
   const auto cfg = nlohmann::json::parse(cfg_in);
@@ -68,8 +126,10 @@ TEST(CliTrain, WritesTheRunDirectoryAndResumesToTheSameRows) {
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const auto hopper_rows = read_lines(full / "progress.csv");
   ASSERT_EQ(hopper_rows.size(), 61u);
-  r = run_cli("train " + kHopper + " --steps 30720 --out " + c.string(), "timeout --preserve-status -s INT 0.5");
-  ASSERT_EQ(r.exit_code, 130) << "the run was not interrupted (it may have finished first)\n" << r.output;
+  r = run_cli("train " + kHopper + " --steps 30720 --out " + c.string(),
+              "timeout --preserve-status -s INT 0.5");
+  ASSERT_EQ(r.exit_code, 130) << "the run was not interrupted (it may have finished first)\n"
+                              << r.output;
   EXPECT_NE(r.output.find("interrupted: saved iteration"), std::string::npos) << r.output;
   r = run_cli("train --resume " + c.string());
   ASSERT_EQ(r.exit_code, 0) << r.output;
@@ -99,8 +159,8 @@ TEST(CliTrain, ConfigFileKeysSetOptions) {
   const fs::path d = fresh_dir("cfg");
   fs::create_directories(d);
   std::ofstream(d / "run.toml") << "gamma = 0.9\nlr = 0.001\nepochs = 3\n";
-  auto r = run_cli("train " + kSmall + " --steps 256 --config " + (d / "run.toml").string() + " --out " +
-                   (d / "run").string());
+  auto r = run_cli("train " + kSmall + " --steps 256 --config " + (d / "run.toml").string() +
+                   " --out " + (d / "run").string());
   ASSERT_EQ(r.exit_code, 0) << r.output;
   std::ifstream in(d / "run" / "config.json");
   const auto cfg = nlohmann::json::parse(in);
@@ -115,14 +175,14 @@ TEST(CliTrain, BadInputIsAOneLineError) {
   struct Case {
     std::string args, needle;
   };
-  for (const Case& cs : {Case{"train --env Nope-v0 --out " + d.string(), "unknown environment 'Nope-v0'"},
-                         Case{"train --envs 0", "--envs"},
-                         Case{"train --estimator reinforce", "--estimator"},
-                         Case{"train --env Hopper-v4 --minibatches 5000 --out " + d.string(), "--minibatches"},
-                         Case{"train --gamma 2", "--gamma"},
-                         Case{"train --resume " + d.string() + "-missing", "no checkpoint.posa"},
-                         Case{"eval --run " + d.string() + "-missing", "no checkpoint.posa"},
-                         Case{"train --bogus", "bogus"}}) {
+  for (const Case& cs :
+       {Case{"train --env Nope-v0 --out " + d.string(), "unknown environment 'Nope-v0'"},
+        Case{"train --envs 0", "--envs"}, Case{"train --estimator reinforce", "--estimator"},
+        Case{"train --env Hopper-v4 --minibatches 5000 --out " + d.string(), "--minibatches"},
+        Case{"train --gamma 2", "--gamma"},
+        Case{"train --resume " + d.string() + "-missing", "no checkpoint.posa"},
+        Case{"eval --run " + d.string() + "-missing", "no checkpoint.posa"},
+        Case{"train --bogus", "bogus"}}) {
     const auto r = run_cli(cs.args);
     EXPECT_NE(r.exit_code, 0) << cs.args;
     EXPECT_NE(r.output.find(cs.needle), std::string::npos) << cs.args << "\n" << r.output;
@@ -142,9 +202,10 @@ TEST(CliEnvs, JsonListsEveryTaskWithItsSizes) {
   const auto envs = nlohmann::json::parse(r.output);
   std::map<std::string, nlohmann::json> by_id;
   for (const auto& e : envs) by_id[e["id"]] = e;
-  for (const char* id : {"Hopper-v4", "Walker2d-v4", "HalfCheetah-v4", "Ant-v4", "Humanoid-v4", "2x-Hopper-v4",
-                         "3x-Hopper-v4", "2x-Walker2d-v4", "2x-Ant-v4", "Quadratic-m4-k2", "Quadratic-m10-k2",
-                         "Quadratic-m20-k4", "Quadratic-m40-k8"})
+  for (const char* id :
+       {"Hopper-v4", "Walker2d-v4", "HalfCheetah-v4", "Ant-v4", "Humanoid-v4", "2x-Hopper-v4",
+        "3x-Hopper-v4", "2x-Walker2d-v4", "2x-Ant-v4", "Quadratic-m4-k2", "Quadratic-m10-k2",
+        "Quadratic-m20-k4", "Quadratic-m40-k8"})
     ASSERT_TRUE(by_id.count(id)) << id;
   EXPECT_EQ(by_id["Hopper-v4"]["obs_dim"], 11);
   EXPECT_EQ(by_id["Humanoid-v4"]["act_dim"], 17);
@@ -159,13 +220,15 @@ TEST(CliEnvs, JsonListsEveryTaskWithItsSizes) {
 }
 
 TEST(CliBench, JsonHasTheDocumentedKeys) {
-  const auto r = run_cli("bench --json --env Hopper-v4 --seconds 0.05 --envs 2 --train-iterations 1");
+  const auto r =
+      run_cli("bench --json --env Hopper-v4 --seconds 0.05 --envs 2 --train-iterations 1");
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const auto j = nlohmann::json::parse(r.output);
   ASSERT_EQ(j["tasks"].size(), 1u);
   const auto& t = j["tasks"][0];
   EXPECT_EQ(t["env"], "Hopper-v4");
-  for (const char* key : {"raw_sps_2t", "vecenv_sps_1t", "vecenv_sps_2t"}) EXPECT_GT(t[key].get<double>(), 0.0) << key;
+  for (const char* key : {"raw_sps_2t", "vecenv_sps_1t", "vecenv_sps_2t"})
+    EXPECT_GT(t[key].get<double>(), 0.0) << key;
   EXPECT_GT(t["train_sps"]["ppo"].get<double>(), 0.0);
   EXPECT_NE(run_cli("bench --env Nope-v0").exit_code, 0);
 }

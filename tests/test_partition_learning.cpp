@@ -30,6 +30,7 @@ using posa::Partition;
 using posa::Rng;
 using posa::partition::adjusted_rand_index;
 using posa::partition::auto_k;
+using posa::partition::AutoKRule;
 using posa::partition::LearnerConfig;
 using posa::partition::PartitionLearner;
 using posa::partition::split;
@@ -371,6 +372,126 @@ TEST(PartitionLearningAutoK, RejectsBadTau) {
   expect_error([&] { (void)auto_k(w, -1.0); }, {"tau", ">= 0", "-1"});
   expect_error([&] { (void)auto_k(w, std::numeric_limits<double>::quiet_NaN()); }, {"tau"});
   expect_error([] { (void)auto_k(MatrixD::Ones(2, 3), 1.0); }, {"square"});
+  expect_error([&] { (void)auto_k(w, -1.0, AutoKRule::kLinkage); }, {"tau", ">= 0", "-1"});
+  expect_error([&] { (void)auto_k(w, 1.0, static_cast<AutoKRule>(7)); }, {"unknown rule", "7"});
+}
+
+TEST(PartitionLearningAutoK, TwoArgumentFormIsTheComponentsRule) {
+  // Two heavy blocks {0,1,2}, {3,4,5} joined by one heavy edge.
+  MatrixD w = MatrixD::Constant(6, 6, 0.2);
+  for (int i = 0; i < 6; ++i)
+    for (int j = 0; j < 6; ++j)
+      if (i / 3 == j / 3) w(i, j) = 1.0;
+  w(0, 3) = w(3, 0) = 1.0;
+  EXPECT_EQ(auto_k(w, 2.0), 1);
+  EXPECT_EQ(auto_k(w, 2.0, AutoKRule::kComponents), 1);
+  EXPECT_EQ(auto_k(w, 2.0, AutoKRule::kLinkage), 2) << auto_k(w, 2.0, AutoKRule::kLinkage);
+}
+
+TEST(PartitionLearningAutoK, RuleNamesRoundTrip) {
+  for (AutoKRule rule : {AutoKRule::kComponents, AutoKRule::kLinkage})
+    EXPECT_EQ(posa::partition::parse_auto_k_rule(posa::partition::auto_k_rule_name(rule)), rule);
+  EXPECT_EQ(posa::partition::parse_auto_k_rule("components"), AutoKRule::kComponents);
+  EXPECT_EQ(posa::partition::parse_auto_k_rule("linkage"), AutoKRule::kLinkage);
+  EXPECT_STREQ(posa::partition::auto_k_rule_name(static_cast<AutoKRule>(5)), "unknown");
+  expect_error([] { (void)posa::partition::parse_auto_k_rule("average"); },
+               {"'average'", "components, linkage"});
+  expect_error([] { (void)posa::partition::parse_auto_k_rule("Linkage"); }, {"'Linkage'"});
+  expect_error([] { (void)posa::partition::parse_auto_k_rule(""); }, {"auto-K rule"});
+  expect_error([] { (void)posa::partition::default_tau(static_cast<AutoKRule>(5)); },
+               {"unknown auto-K rule"});
+  // The learner's tau is the one its rule was tuned for.
+  const LearnerConfig c;
+  EXPECT_EQ(c.tau, posa::partition::default_tau(c.auto_rule));
+}
+
+TEST(PartitionLearningAutoK, LinkageFindsCleanPlantedPartitions) {
+  Rng rng(21);
+  const double tau = posa::partition::default_tau(AutoKRule::kLinkage);
+  int cases = 0;
+  for (int m : {6, 7, 12, 20, 31, 40})
+    for (int k = 2; k <= 8 && 2 * k <= m; ++k) {
+      const Partition truth = planted(m, k, rng);
+      const MatrixD w = clean_weights(truth, rng);
+      const int found = auto_k(w, tau, AutoKRule::kLinkage);
+      EXPECT_EQ(found, k) << "m=" << m << " k=" << k;
+      // The groups the rule stopped at are average linkage's split.
+      EXPECT_EQ(split(w, found, SplitMethod::kAverageLinkage), truth)
+          << "m=" << m << " k=" << k << ": "
+          << split(w, found, SplitMethod::kAverageLinkage).to_string() << " vs "
+          << truth.to_string();
+      ++cases;
+    }
+  EXPECT_EQ(cases, 30);
+}
+
+TEST(PartitionLearningAutoK, LinkageWithTauZeroJoinsPositiveWeight) {
+  Rng rng(4);
+  for (int m : {6, 20})
+    for (int k : {2, 3}) {
+      const Partition truth = planted(m, k, rng);
+      MatrixD w = clean_weights(truth, rng);
+      EXPECT_EQ(auto_k(w, 0.0, AutoKRule::kLinkage), 1);
+      for (int i = 0; i < m; ++i)
+        for (int j = 0; j < m; ++j)
+          if (!truth.same_block(i, j)) w(i, j) = 0.0;
+      EXPECT_EQ(auto_k(w, 0.0, AutoKRule::kLinkage), k) << "m=" << m << " k=" << k;
+    }
+  EXPECT_EQ(auto_k(MatrixD::Zero(5, 5), 0.0, AutoKRule::kLinkage), 5);
+  EXPECT_EQ(auto_k(MatrixD::Ones(1, 1), 2.0, AutoKRule::kLinkage), 1);
+}
+
+TEST(PartitionLearningAutoK, OneSpuriousEdgeFoolsComponentsNotLinkage) {
+  // Three blocks of four, in-block weights about 1, cross-block about 0.2,
+  // and one cross-block edge as heavy as an in-block one.
+  Rng rng(5);
+  const Partition truth = Partition::parse(12, "0,3,6,9|1,4,7,10|2,5,8,11");
+  MatrixD w = MatrixD::Zero(12, 12);
+  for (int i = 0; i < 12; ++i)
+    for (int j = i + 1; j < 12; ++j)
+      w(i, j) = w(j, i) = truth.same_block(i, j) ? rng.uniform(0.8, 1.2) : rng.uniform(0.1, 0.3);
+  const double tau = 2.0;
+  // Without the edge both rules see three blocks.
+  EXPECT_EQ(auto_k(w, tau, AutoKRule::kComponents), 3);
+  EXPECT_EQ(auto_k(w, tau, AutoKRule::kLinkage), 3);
+  w(0, 1) = w(1, 0) = 0.7;
+  EXPECT_EQ(auto_k(w, tau, AutoKRule::kComponents), 2);
+  EXPECT_EQ(auto_k(w, tau, AutoKRule::kLinkage), 3);
+  const Partition found =
+      split(w, auto_k(w, tau, AutoKRule::kLinkage), SplitMethod::kAverageLinkage);
+  EXPECT_EQ(found, truth) << found.to_string();
+}
+
+TEST(PartitionLearningAutoK, LinkageCountsNoisyBlocksWhereComponentsCollapse) {
+  // Like a fitted critic's statistic on 40 dims with 8 blocks: in-block
+  // about 1, cross-block half-normal noise about a fifth of that, whose
+  // tail puts many single cross edges above twice the median.
+  Rng rng(8);
+  const Partition truth = planted(40, 8, rng);
+  MatrixD w = MatrixD::Zero(40, 40);
+  for (int i = 0; i < 40; ++i)
+    for (int j = i + 1; j < 40; ++j)
+      w(i, j) = w(j, i) =
+          truth.same_block(i, j) ? rng.uniform(0.5, 1.5) : std::abs(0.25 * rng.normal());
+  const double tau = 2.0;
+  EXPECT_LE(auto_k(w, tau, AutoKRule::kComponents), 2);
+  const int k = auto_k(w, tau, AutoKRule::kLinkage);
+  EXPECT_EQ(k, 8);
+  EXPECT_GT(adjusted_rand_index(split(w, k, SplitMethod::kAverageLinkage), truth), 0.95);
+}
+
+TEST(PartitionLearningAutoK, LinkageFloorIgnoresInBlockMajority) {
+  // K = 2 with blocks of 10 and 2: 46 of the 66 pairs lie inside blocks, so
+  // the median of all pairs is an in-block weight.
+  Rng rng(6);
+  const Partition truth = Partition::parse(12, "0,1,2,3,4,5,6,7,8,9|10,11");
+  MatrixD w = MatrixD::Zero(12, 12);
+  for (int i = 0; i < 12; ++i)
+    for (int j = i + 1; j < 12; ++j)
+      w(i, j) = w(j, i) = truth.same_block(i, j) ? rng.uniform(0.8, 1.2) : rng.uniform(0.1, 0.3);
+  EXPECT_EQ(auto_k(w, 2.0, AutoKRule::kLinkage), 2) << auto_k(w, 2.0, AutoKRule::kLinkage);
+  // The components rule's threshold, 2 x an in-block weight, drops every edge.
+  EXPECT_EQ(auto_k(w, 2.0, AutoKRule::kComponents), 12) << auto_k(w, 2.0, AutoKRule::kComponents);
 }
 
 // ---------------------------------------------------------------------------
@@ -611,6 +732,9 @@ TEST(PartitionLearningLearner, RejectsBadConfigAndInput) {
   c = LearnerConfig{};
   c.method = static_cast<SplitMethod>(9);
   expect_error([&] { make(4, c); }, {"unknown split method"});
+  c = LearnerConfig{};
+  c.auto_rule = static_cast<AutoKRule>(9);
+  expect_error([&] { make(4, c); }, {"unknown auto-K rule", "9"});
 
   PartitionLearner learner(4, LearnerConfig{});
   expect_error([&] { learner.update(MatrixD::Ones(3, 3)); }, {"3x3", "expected 4x4"});

@@ -276,12 +276,19 @@ void register_train(CLI::App& app) {
   sub->add_option("--critic-weight-decay", c.critic_weight_decay, "Critic L2 weight decay")
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
+  sub->add_option("--critic-replay", c.critic_replay,
+                  "Batches the critic fits on (the latest and those before it)")
+      ->check(CLI::Range(1, 64))
+      ->capture_default_str();
+  sub->add_option("--partition-auto-rule", c.partition_auto_rule,
+                  std::string("auto K rule: ") + partition::auto_k_rule_choices())
+      ->capture_default_str();
   sub->add_option(
          "--partition-method", c.partition_method,
          std::string("K-way split of the Hessian graph: ") + partition::split_method_choices())
       ->capture_default_str();
   sub->add_option("--partition-tau", c.partition_tau,
-                  "auto K: edges below tau * median are dropped")
+                  "auto K threshold, relative to the median edge")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
   sub->add_option("--partition-smoothing", c.partition_smoothing,

@@ -24,6 +24,7 @@
 // end (runs that never settle count as iterations + 1).
 //
 //   posa_partition_study [--seeds N] [--iterations T] [--threads N] [--json] [--sweep]
+//                        [--auto-sweep]
 
 #include <algorithm>
 #include <chrono>
@@ -51,6 +52,7 @@ using posa::Index;
 using posa::MatrixD;
 using posa::Partition;
 using posa::Rng;
+using posa::partition::AutoKRule;
 using posa::partition::LearnerConfig;
 using posa::partition::PartitionLearner;
 using posa::partition::SplitMethod;
@@ -59,6 +61,7 @@ constexpr int kDims[] = {6, 12, 20, 40};
 constexpr double kNoise[] = {0.2, 0.5, 1.0};
 constexpr SplitMethod kMethods[] = {SplitMethod::kGreedy, SplitMethod::kAverageLinkage,
                                     SplitMethod::kSpectral, SplitMethod::kRecursiveCut};
+constexpr AutoKRule kRules[] = {AutoKRule::kComponents, AutoKRule::kLinkage};
 constexpr double kNoiseCorrelation = 0.5;
 constexpr double kRampIterations = 5.0;
 constexpr double kSettleAri = 0.9;
@@ -69,6 +72,7 @@ struct Options {
   int threads = 2;
   bool json = false;
   bool sweep = false;
+  bool auto_sweep = false;
 };
 
 struct Scenario {
@@ -194,16 +198,17 @@ Metrics run(const Sequence& seq, const LearnerConfig& config) {
 
 struct Procedure {
   std::string method;
-  std::string k_mode;  // "fixed" or "auto"
+  std::string k_mode;  // "fixed" or "auto <rule>"
   std::string name;    // "raw" (the paper's procedure) or "learner"
   LearnerConfig config;
   bool fixed_k = false;
 };
 
 // What the paper does: split the raw statistic of each iteration afresh.
-LearnerConfig raw_config(SplitMethod method, double tau) {
+LearnerConfig raw_config(SplitMethod method, AutoKRule rule, double tau) {
   LearnerConfig c;
   c.method = method;
+  c.auto_rule = rule;
   c.tau = tau;
   c.smoothing = 0.0;
   c.warmup = 0;
@@ -322,6 +327,7 @@ void print_by_m_table(std::FILE* f, const std::vector<Procedure>& procs,
 
 nlohmann::json config_json(const LearnerConfig& c) {
   return {{"method", posa::partition::split_method_name(c.method)},
+          {"auto_rule", posa::partition::auto_k_rule_name(c.auto_rule)},
           {"smoothing", c.smoothing},
           {"warmup", c.warmup},
           {"patience", c.patience},
@@ -359,48 +365,9 @@ nlohmann::json to_json(const std::vector<Procedure>& procs,
   return rows;
 }
 
-// Sweeps around the defaults, for choosing them. Each row is the mean over
-// every m and noise level; mincut is left out (it loses everywhere in the
-// main table and is the slowest).
-void sweep(const std::vector<Scenario>& scs, const Options& opt, posa::ThreadPool& pool,
-           nlohmann::json& out) {
-  const LearnerConfig base;
-  std::vector<Procedure> procs;
-  const auto add = [&](const std::string& label, LearnerConfig c, bool fixed) {
-    for (SplitMethod method :
-         {SplitMethod::kGreedy, SplitMethod::kAverageLinkage, SplitMethod::kSpectral}) {
-      c.method = method;
-      procs.push_back(
-          {posa::partition::split_method_name(method), fixed ? "fixed" : "auto", label, c, fixed});
-    }
-  };
-  for (double a : {0.0, 0.5, 0.8, 0.9, 0.95})
-    for (int p : {1, 2, 3, 5}) {
-      LearnerConfig c = base;
-      c.smoothing = a;
-      c.patience = p;
-      add("smoothing=" + fmt("%g", a) + " patience=" + std::to_string(p), c, true);
-    }
-  for (double a : {0.8, 0.9, 0.95})
-    for (double tau : {1.5, 2.0, 2.5, 3.0})
-      for (int p : {1, 3}) {
-        LearnerConfig c = base;
-        c.smoothing = a;
-        c.tau = tau;
-        c.patience = p;
-        add("smoothing=" + fmt("%g", a) + " tau=" + fmt("%g", tau) +
-                " patience=" + std::to_string(p),
-            c, false);
-      }
-  for (bool fixed : {true, false})
-    for (int w : {0, 3, 5, 10}) {
-      LearnerConfig c = base;
-      c.warmup = w;
-      add("warmup=" + std::to_string(w), c, fixed);
-    }
-  for (double tau : {2.0, 3.0, 4.0, 6.0})
-    add("raw tau=" + fmt("%g", tau), raw_config(SplitMethod::kGreedy, tau), false);
-  const auto results = evaluate(procs, scs, opt, pool);
+void print_sweep(const std::vector<Procedure>& procs,
+                 const std::vector<std::vector<Metrics>>& results, const std::vector<Scenario>& scs,
+                 const Options& opt, nlohmann::json& out) {
   // Keep stdout pure JSON under --json.
   std::FILE* f = opt.json ? stderr : stdout;
   std::fprintf(f,
@@ -428,6 +395,78 @@ void sweep(const std::vector<Scenario>& scs, const Options& opt, posa::ThreadPoo
   std::fprintf(f, "\n");
 }
 
+// Sweeps around the defaults, for choosing them. Each row is the mean over
+// every m and noise level; mincut is left out (it loses everywhere in the
+// main table and is the slowest).
+void sweep(const std::vector<Scenario>& scs, const Options& opt, posa::ThreadPool& pool,
+           nlohmann::json& out) {
+  const LearnerConfig base;
+  std::vector<Procedure> procs;
+  const auto add = [&](const std::string& label, LearnerConfig c, bool fixed) {
+    for (SplitMethod method :
+         {SplitMethod::kGreedy, SplitMethod::kAverageLinkage, SplitMethod::kSpectral}) {
+      c.method = method;
+      procs.push_back(
+          {posa::partition::split_method_name(method), fixed ? "fixed" : "auto", label, c, fixed});
+    }
+  };
+  for (double a : {0.0, 0.5, 0.8, 0.9, 0.95})
+    for (int p : {1, 2, 3, 5}) {
+      LearnerConfig c = base;
+      c.smoothing = a;
+      c.patience = p;
+      add("smoothing=" + fmt("%g", a) + " patience=" + std::to_string(p), c, true);
+    }
+  for (double a : {0.8, 0.9, 0.95})
+    for (double tau : {1.5, 2.0, 2.5, 3.0})
+      for (int p : {1, 3}) {
+        LearnerConfig c = base;
+        c.auto_rule = AutoKRule::kComponents;
+        c.smoothing = a;
+        c.tau = tau;
+        c.patience = p;
+        add("smoothing=" + fmt("%g", a) + " tau=" + fmt("%g", tau) +
+                " patience=" + std::to_string(p),
+            c, false);
+      }
+  for (bool fixed : {true, false})
+    for (int w : {0, 3, 5, 10}) {
+      LearnerConfig c = base;
+      c.warmup = w;
+      add("warmup=" + std::to_string(w), c, fixed);
+    }
+  for (double tau : {2.0, 3.0, 4.0, 6.0})
+    add("raw tau=" + fmt("%g", tau), raw_config(SplitMethod::kGreedy, AutoKRule::kComponents, tau),
+        false);
+  print_sweep(procs, evaluate(procs, scs, opt, pool), scs, opt, out);
+}
+
+// Auto K only: each rule by tau and smoothing (patience 3, the other
+// settings at their defaults), for greedy and average linkage.
+void auto_sweep(const std::vector<Scenario>& scs, const Options& opt, posa::ThreadPool& pool,
+                nlohmann::json& out) {
+  const LearnerConfig base;
+  std::vector<Procedure> procs;
+  const auto taus = [](AutoKRule rule) {
+    return rule == AutoKRule::kComponents ? std::vector<double>{1.5, 2.0, 2.5, 3.0}
+                                          : std::vector<double>{1.25, 1.5, 1.75, 2.0, 2.5, 3.0};
+  };
+  for (AutoKRule rule : kRules)
+    for (double a : {0.8, 0.9, 0.95})
+      for (double tau : taus(rule))
+        for (SplitMethod method : {SplitMethod::kGreedy, SplitMethod::kAverageLinkage}) {
+          LearnerConfig c = base;
+          c.method = method;
+          c.auto_rule = rule;
+          c.smoothing = a;
+          c.tau = tau;
+          procs.push_back({posa::partition::split_method_name(method),
+                           std::string("auto ") + posa::partition::auto_k_rule_name(rule),
+                           "smoothing=" + fmt("%g", a) + " tau=" + fmt("%g", tau), c, false});
+        }
+  print_sweep(procs, evaluate(procs, scs, opt, pool), scs, opt, out);
+}
+
 Options parse(int argc, char** argv) {
   Options opt;
   const auto value = [&](int& i) -> int {
@@ -451,14 +490,17 @@ Options parse(int argc, char** argv) {
       opt.json = true;
     } else if (a == "--sweep") {
       opt.sweep = true;
+    } else if (a == "--auto-sweep") {
+      opt.auto_sweep = true;
     } else if (a == "--help" || a == "-h") {
       std::printf(
           "usage: posa_partition_study [--seeds N] [--iterations T] [--threads N] [--json] "
-          "[--sweep]\n");
+          "[--sweep] [--auto-sweep]\n");
       std::exit(0);
     } else {
       throw posa::Error("unknown option '" + a +
-                        "' (known: --seeds, --iterations, --threads, --json, --sweep)");
+                        "' (known: --seeds, --iterations, --threads, --json, --sweep, "
+                        "--auto-sweep)");
     }
   }
   POSA_REQUIRE(opt.iterations >= 2, "--iterations must be at least 2");
@@ -471,15 +513,21 @@ int study(const Options& opt) {
   const auto scs = scenarios(opt.seeds);
   const LearnerConfig defaults;
   std::vector<Procedure> procs;
-  for (bool fixed : {true, false})
-    for (SplitMethod method : kMethods) {
-      const std::string name = posa::partition::split_method_name(method);
-      procs.push_back(
-          {name, fixed ? "fixed" : "auto", "raw", raw_config(method, defaults.tau), fixed});
-      LearnerConfig c = defaults;
-      c.method = method;
-      procs.push_back({name, fixed ? "fixed" : "auto", "learner", c, fixed});
-    }
+  const auto add = [&](SplitMethod method, AutoKRule rule, bool fixed) {
+    const std::string name = posa::partition::split_method_name(method);
+    const std::string k_mode =
+        fixed ? "fixed" : std::string("auto ") + posa::partition::auto_k_rule_name(rule);
+    const double tau = posa::partition::default_tau(rule);
+    procs.push_back({name, k_mode, "raw", raw_config(method, rule, tau), fixed});
+    LearnerConfig c = defaults;
+    c.method = method;
+    c.auto_rule = rule;
+    c.tau = tau;
+    procs.push_back({name, k_mode, "learner", c, fixed});
+  };
+  for (SplitMethod method : kMethods) add(method, defaults.auto_rule, true);
+  for (AutoKRule rule : kRules)
+    for (SplitMethod method : kMethods) add(method, rule, false);
   const auto results = evaluate(procs, scs, opt, pool);
   nlohmann::json sweep_rows = nlohmann::json::array();
   if (!opt.json) {
@@ -488,10 +536,13 @@ int study(const Options& opt) {
         "iterations, noise s in {0.2, 0.5, 1}.\n",
         opt.seeds, opt.iterations);
     std::printf(
-        "learner: %s, smoothing %g, warmup %d, patience %d, tau %g; raw: smoothing 0, warmup 0, "
+        "learner: %s, smoothing %g, warmup %d, patience %d, auto K by %s with tau %g (each rule's "
+        "rows use its default tau: components %g, linkage %g); raw: smoothing 0, warmup 0, "
         "patience 1 (greedy raw is the paper's procedure).\n",
         posa::partition::split_method_name(defaults.method), defaults.smoothing, defaults.warmup,
-        defaults.patience, defaults.tau);
+        defaults.patience, posa::partition::auto_k_rule_name(defaults.auto_rule), defaults.tau,
+        posa::partition::default_tau(AutoKRule::kComponents),
+        posa::partition::default_tau(AutoKRule::kLinkage));
     std::printf(
         "ARI: mean over the last half; changed: share of iterations with a new partition; settle: "
         "first iteration from which ARI >= %.1f holds to the end (never = %d).\n\n",
@@ -507,6 +558,7 @@ int study(const Options& opt) {
     print_table(stdout, procs, results, scs, true);
   }
   if (opt.sweep) sweep(scs, opt, pool, sweep_rows);
+  if (opt.auto_sweep) auto_sweep(scs, opt, pool, sweep_rows);
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   if (opt.json) {

@@ -8,15 +8,17 @@ namespace posa::algo {
 
 #define POSA_CONFIG_FIELDS(X)                                                                  \
   X(env)                                                                                       \
-  X(env_args) X(estimator) X(seed) X(total_steps) X(num_envs) X(threads) X(checkpoint_every)   \
+  X(env_args)                                                                                  \
+  X(estimator) X(seed) X(total_steps) X(num_envs) X(threads) X(checkpoint_every)               \
       X(steps_per_iteration) X(epochs) X(minibatches) X(learning_rate) X(anneal_lr) X(gamma)   \
           X(gae_lambda) X(clip) X(clip_value) X(value_coef) X(entropy_coef) X(max_grad_norm)   \
               X(adam_epsilon) X(normalize_obs) X(scale_reward) X(obs_clip) X(reward_clip)      \
                   X(policy_hidden) X(value_hidden) X(activation) X(init_log_std) X(subspaces)  \
                       X(baseline) X(covariance) X(critic_hidden) X(critic_fm) X(critic_epochs) \
                           X(critic_minibatches) X(critic_lr) X(critic_weight_decay)            \
-                              X(partition_method) X(partition_tau) X(partition_smoothing)      \
-                                  X(partition_warmup) X(partition_patience) X(partition_statistic)
+                              X(critic_replay) X(partition_method) X(partition_auto_rule)      \
+                                  X(partition_tau) X(partition_smoothing) X(partition_warmup)  \
+                                      X(partition_patience) X(partition_statistic)
 
 long TrainConfig::num_iterations() const {
   const long per = batch_size();
@@ -49,6 +51,7 @@ void TrainConfig::validate() const {
                "--critic-minibatches must lie in 1.." + std::to_string(batch_size()));
   POSA_REQUIRE(critic_lr > 0, "--critic-lr must be positive");
   POSA_REQUIRE(critic_weight_decay >= 0, "--critic-weight-decay must be non-negative");
+  POSA_REQUIRE(critic_replay >= 1 && critic_replay <= 64, "--critic-replay must lie in 1..64");
   POSA_REQUIRE(partition_tau > 0, "--partition-tau must be positive");
   POSA_REQUIRE(partition_smoothing >= 0 && partition_smoothing < 1,
                "--partition-smoothing must lie in [0, 1)");

@@ -43,6 +43,7 @@ policy::GaussianPolicyConfig policy_config(const TrainConfig& c, Index obs_dim, 
 const TrainConfig& validated(const TrainConfig& c) {
   c.validate();
   partition::parse_split_method(c.partition_method);
+  partition::parse_auto_k_rule(c.partition_auto_rule);
   estimator::parse_hessian_statistic(c.partition_statistic);
   return c;
 }
@@ -71,6 +72,7 @@ partition::LearnerConfig learner_config(const TrainConfig& c,
   partition::LearnerConfig l;
   l.subspaces = spec.fixed_k;
   l.method = partition::parse_split_method(c.partition_method);
+  l.auto_rule = partition::parse_auto_k_rule(c.partition_auto_rule);
   l.tau = c.partition_tau;
   l.smoothing = c.partition_smoothing;
   l.warmup = c.partition_warmup;
@@ -134,6 +136,12 @@ Trainer::Trainer(TrainConfig config)
         *critic_, critic::CriticFitConfig{.epochs = config_.critic_epochs,
                                           .minibatches = config_.critic_minibatches,
                                           .learning_rate = config_.critic_lr});
+  }
+  if (critic_) {
+    const Index slots = static_cast<Index>(config_.critic_replay) * config_.batch_size();
+    replay_obs_.setZero(venv_.obs_dim(), slots);
+    replay_act_.setZero(venv_.act_dim(), slots);
+    replay_adv_.setZero(slots);
   }
   if (spec_.source == estimator::PartitionSource::kLearned) {
     learner_ = std::make_unique<partition::PartitionLearner>(static_cast<int>(venv_.act_dim()),
@@ -294,8 +302,17 @@ void Trainer::compute_baselines(IterationStats& stats) {
 
 void Trainer::update_critic_and_partition(IterationStats& stats) {
   if (!critic_) return;
-  stats.critic_loss =
-      critic_fitter_->fit(critic_params_, *critic_adam_, obs_buf_, act_buf_, adv_flat_, rng_);
+  // Several batches regularise the fit: one batch of a few thousand noisy
+  // advantages is easily memorised by the critic.
+  const Index batch = config_.batch_size();
+  const Index slot = (iteration_ % config_.critic_replay) * batch;
+  replay_obs_.middleCols(slot, batch) = obs_buf_;
+  replay_act_.middleCols(slot, batch) = act_buf_;
+  replay_adv_.segment(slot, batch) = adv_flat_;
+  replay_filled_ = std::min<long>(replay_filled_ + 1, config_.critic_replay);
+  const Index n = replay_filled_ * batch;
+  stats.critic_loss = critic_fitter_->fit(critic_params_, *critic_adam_, replay_obs_.leftCols(n),
+                                          replay_act_.leftCols(n), replay_adv_.head(n), rng_);
   check_finite("critic loss", stats.critic_loss);
   POSA_REQUIRE(critic_params_.allFinite(),
                "iteration " + std::to_string(iteration_ + 1) +
@@ -472,6 +489,10 @@ io::Checkpoint Trainer::checkpoint() const {
     io::ByteWriter w;
     critic_->save(w, critic_params_.data());
     critic_adam_->save(w);
+    w.put<std::int64_t>(replay_filled_);
+    w.put_matrix(replay_obs_);
+    w.put_matrix(replay_act_);
+    w.put_matrix(replay_adv_);
     w.put<std::uint8_t>(learner_ ? 1 : 0);
     if (learner_) learner_->save(w);
     ck.set("critic", w.take());
@@ -525,6 +546,14 @@ std::unique_ptr<Trainer> Trainer::from_checkpoint(const io::Checkpoint& ck) {
     io::ByteReader r(ck.get("critic"), "checkpoint section 'critic'");
     t->critic_->load(r, t->critic_params_.data());
     t->critic_adam_->load(r);
+    t->replay_filled_ = r.get<std::int64_t>();
+    POSA_REQUIRE(t->replay_filled_ >= 0 && t->replay_filled_ <= config.critic_replay,
+                 "checkpoint section 'critic': replay count out of range");
+    t->replay_obs_ = r.get_matrix<Scalar>(t->replay_obs_.rows(), t->replay_obs_.cols(),
+                                          "critic replay observations");
+    t->replay_act_ =
+        r.get_matrix<Scalar>(t->replay_act_.rows(), t->replay_act_.cols(), "critic replay actions");
+    t->replay_adv_ = r.get_matrix<Scalar>(t->replay_adv_.rows(), 1, "critic replay advantages");
     const bool has_learner = r.get<std::uint8_t>() != 0;
     POSA_REQUIRE(
         has_learner == (t->learner_ != nullptr),

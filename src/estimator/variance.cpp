@@ -251,7 +251,7 @@ VarianceReport measure_variance(const std::string& env_id, const env::QuadraticT
       MatrixD h;
       q->hessian_statistic(critic_in, act, h);
       const partition::LearnerConfig lc;
-      const int k = spec.fixed_k > 0 ? spec.fixed_k : partition::auto_k(h, lc.tau);
+      const int k = spec.fixed_k > 0 ? spec.fixed_k : partition::auto_k(h, lc.tau, lc.auto_rule);
       part = partition::split(h, k, lc.method);
     }
     policy::GaussianPolicy pol = preset_policy(*base, spec.covariance, part);

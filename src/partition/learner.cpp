@@ -61,6 +61,9 @@ void check_config(const LearnerConfig& c, int num_dims) {
   const std::string name = split_method_name(c.method);
   POSA_REQUIRE(name != "unknown", "partition learner: unknown split method " +
                                       std::to_string(static_cast<int>(c.method)));
+  const std::string rule = auto_k_rule_name(c.auto_rule);
+  POSA_REQUIRE(rule != "unknown", "partition learner: unknown auto-K rule " +
+                                      std::to_string(static_cast<int>(c.auto_rule)));
 }
 
 PartitionLearner::PartitionLearner(int num_dims, LearnerConfig config)
@@ -84,7 +87,8 @@ const Partition& PartitionLearner::update(const MatrixD& h) {
   ++updates_;
   if (updates_ <= config_.warmup) return current_;
 
-  const int k = config_.subspaces > 0 ? config_.subspaces : auto_k(smoothed_, config_.tau);
+  const int k =
+      config_.subspaces > 0 ? config_.subspaces : auto_k(smoothed_, config_.tau, config_.auto_rule);
   candidate_ = split(smoothed_, k, config_.method);
   if (updates_ == config_.warmup + 1 || candidate_ == current_) {
     // The warm-up's K = 1 is no learned choice to defend: the first split

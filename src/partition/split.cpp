@@ -31,6 +31,10 @@ constexpr int kKMeansIterations = 100;
 // otherwise divide by zero) and is too small to move a planted block.
 constexpr double kSpectralRegularization = 1e-3;
 
+// The default tau of each auto-K rule (measured in bench/partition_study).
+constexpr double kComponentsTau = 2.0;
+constexpr double kLinkageTau = 2.0;
+
 std::string num(double x) {
   char buf[32];
   std::snprintf(buf, sizeof(buf), "%.6g", x);
@@ -106,7 +110,10 @@ Partition split_greedy(const MatrixD& g, int k) {
   return Partition::from_labels(uf.labels());
 }
 
-Partition split_average(const MatrixD& g, int k) {
+// Average-linkage agglomeration (UPGMA): merges the pair of groups with the
+// largest mean inter-group weight until k groups remain. Returns each dim's
+// group label.
+std::vector<int> agglomerate(const MatrixD& g, int k) {
   const int m = static_cast<int>(g.rows());
   // between(a, b): total weight between groups a and b (indexed by their
   // first member); merging b into a adds rows, so each merge is O(m).
@@ -139,7 +146,11 @@ Partition split_average(const MatrixD& g, int k) {
     for (int& l : label)
       if (l == best_b) l = best_a;
   }
-  return Partition::from_labels(label);
+  return label;
+}
+
+Partition split_average(const MatrixD& g, int k) {
+  return Partition::from_labels(agglomerate(g, k));
 }
 
 // ---------------------------------------------------------------------------
@@ -361,6 +372,99 @@ Partition split_mincut(const MatrixD& g, int k) {
   return Partition(static_cast<int>(g.rows()), std::move(dims));
 }
 
+// ---------------------------------------------------------------------------
+// Choosing K
+
+// Linear interpolation between order statistics (q = 0.5: the usual
+// median, the mean of the middle two for an even count).
+double quantile_of_sorted(const std::vector<double>& sorted, double q) {
+  const double pos = q * static_cast<double>(sorted.size() - 1);
+  const auto lo = static_cast<size_t>(std::floor(pos));
+  const size_t hi = std::min(lo + 1, sorted.size() - 1);
+  return sorted[lo] + (pos - static_cast<double>(lo)) * (sorted[hi] - sorted[lo]);
+}
+
+std::vector<double> upper_triangle(const MatrixD& g) {
+  const int m = static_cast<int>(g.rows());
+  std::vector<double> values;
+  values.reserve(static_cast<size_t>(m) * static_cast<size_t>(m - 1) / 2);
+  for (int i = 0; i < m; ++i)
+    for (int j = i + 1; j < m; ++j) values.push_back(g(i, j));
+  return values;
+}
+
+int auto_k_components(const MatrixD& g, double tau) {
+  const int m = static_cast<int>(g.rows());
+  std::vector<double> values = upper_triangle(g);
+  std::sort(values.begin(), values.end());
+  const double threshold = tau * quantile_of_sorted(values, 0.5);
+  UnionFind uf(m);
+  int components = m;
+  for (int i = 0; i < m; ++i)
+    for (int j = i + 1; j < m; ++j)
+      if (g(i, j) > threshold && uf.unite(i, j)) --components;
+  return std::clamp(components, 1, m);
+}
+
+int auto_k_linkage(const MatrixD& g, double tau) {
+  const int m = static_cast<int>(g.rows());
+  // The merges are replayed in agglomerate()'s order, so that the groups
+  // left after the accepted ones are split(g, K, kAverageLinkage).
+  MatrixD between = g;
+  std::vector<double> size(static_cast<size_t>(m), 1.0);
+  std::vector<bool> alive(static_cast<size_t>(m), true);
+  std::vector<int> label(static_cast<size_t>(m));
+  std::iota(label.begin(), label.end(), 0);
+  std::vector<double> cross;
+  int k = m;
+  for (int groups = m; groups > 1; --groups) {
+    int best_a = -1, best_b = -1;
+    double best = -1.0;
+    for (int a = 0; a < m; ++a) {
+      if (!alive[static_cast<size_t>(a)]) continue;
+      for (int b = a + 1; b < m; ++b) {
+        if (!alive[static_cast<size_t>(b)]) continue;
+        const double mean =
+            between(a, b) / (size[static_cast<size_t>(a)] * size[static_cast<size_t>(b)]);
+        if (mean > best) {
+          best = mean;
+          best_a = a;
+          best_b = b;
+        }
+      }
+    }
+    // The noise floor is the median of the weights between the groups
+    // after the merge, not of all pairs: once a block has formed its
+    // in-block pairs no longer count, so the floor is a cross-block weight
+    // even when most pairs lie inside blocks (K = 2 with one large block).
+    // For the same reason K follows the last merge above the threshold,
+    // not the first one below it: the early merges inside a large block are
+    // judged against a floor that still holds in-block pairs. The final
+    // merge leaves no pairs between groups and is judged against the two
+    // groups it joins.
+    const auto floor_between = [&] {
+      cross.clear();
+      for (int i = 0; i < m; ++i)
+        for (int j = i + 1; j < m; ++j)
+          if (label[static_cast<size_t>(i)] != label[static_cast<size_t>(j)])
+            cross.push_back(g(i, j));
+      std::sort(cross.begin(), cross.end());
+      return quantile_of_sorted(cross, 0.5);
+    };
+    const double last_floor = groups == 2 ? floor_between() : 0.0;
+    between.row(best_a) += between.row(best_b);
+    between.col(best_a) += between.col(best_b);
+    between(best_a, best_a) = 0.0;
+    size[static_cast<size_t>(best_a)] += size[static_cast<size_t>(best_b)];
+    alive[static_cast<size_t>(best_b)] = false;
+    for (int& l : label)
+      if (l == best_b) l = best_a;
+    const double noise = groups == 2 ? last_floor : floor_between();
+    if (best > tau * noise) k = groups - 1;
+  }
+  return k;
+}
+
 }  // namespace
 
 SplitMethod parse_split_method(const std::string& name) {
@@ -434,26 +538,54 @@ Partition split(const MatrixD& w, int k, SplitMethod method) {
   throw Error("split: unknown method " + std::to_string(static_cast<int>(method)));
 }
 
+AutoKRule parse_auto_k_rule(const std::string& name) {
+  if (name == "components") return AutoKRule::kComponents;
+  if (name == "linkage") return AutoKRule::kLinkage;
+  throw Error("unknown auto-K rule '" + name + "' (choices: " + auto_k_rule_choices() + ")");
+}
+
+const char* auto_k_rule_name(AutoKRule rule) {
+  switch (rule) {
+    case AutoKRule::kComponents:
+      return "components";
+    case AutoKRule::kLinkage:
+      return "linkage";
+  }
+  return "unknown";
+}
+
+const char* auto_k_rule_choices() {
+  return "components, linkage";
+}
+
+double default_tau(AutoKRule rule) {
+  switch (rule) {
+    case AutoKRule::kComponents:
+      return kComponentsTau;
+    case AutoKRule::kLinkage:
+      return kLinkageTau;
+  }
+  throw Error("default_tau: unknown auto-K rule " + std::to_string(static_cast<int>(rule)));
+}
+
 int auto_k(const MatrixD& w, double tau) {
+  return auto_k(w, tau, AutoKRule::kComponents);
+}
+
+int auto_k(const MatrixD& w, double tau, AutoKRule rule) {
   check_weights(w, "auto_k: the weight matrix");
   POSA_REQUIRE(std::isfinite(tau) && tau >= 0.0,
                "auto_k: tau must be a finite number >= 0, got " + num(tau));
   const int m = static_cast<int>(w.rows());
   if (m == 1) return 1;
   const MatrixD g = symmetric_graph(w);
-  std::vector<double> values;
-  for (int i = 0; i < m; ++i)
-    for (int j = i + 1; j < m; ++j) values.push_back(g(i, j));
-  std::sort(values.begin(), values.end());
-  const size_t n = values.size();
-  const double median = n % 2 == 1 ? values[n / 2] : 0.5 * (values[n / 2 - 1] + values[n / 2]);
-  const double threshold = tau * median;
-  UnionFind uf(m);
-  int components = m;
-  for (int i = 0; i < m; ++i)
-    for (int j = i + 1; j < m; ++j)
-      if (g(i, j) > threshold && uf.unite(i, j)) --components;
-  return std::clamp(components, 1, m);
+  switch (rule) {
+    case AutoKRule::kComponents:
+      return auto_k_components(g, tau);
+    case AutoKRule::kLinkage:
+      return auto_k_linkage(g, tau);
+  }
+  throw Error("auto_k: unknown rule " + std::to_string(static_cast<int>(rule)));
 }
 
 double adjusted_rand_index(const Partition& a, const Partition& b) {

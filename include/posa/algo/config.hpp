@@ -60,9 +60,12 @@ struct TrainConfig {
   int critic_minibatches = 32;
   double critic_lr = 1e-3;
   double critic_weight_decay = 1e-4;  // L2
+  int critic_replay = 4;              // the critic fits on the last N batches
 
   // partition learning (learned partitions)
   std::string partition_method = partition::split_method_name(partition::LearnerConfig{}.method);
+  std::string partition_auto_rule =
+      partition::auto_k_rule_name(partition::LearnerConfig{}.auto_rule);
   double partition_tau = partition::LearnerConfig{}.tau;
   double partition_smoothing = partition::LearnerConfig{}.smoothing;
   int partition_warmup = partition::LearnerConfig{}.warmup;

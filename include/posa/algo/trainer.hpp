@@ -100,7 +100,12 @@ class Trainer {
   // Rollout storage, sized once. Sample index = t * N + env.
   Matrix obs_now_;  // normalised current observations, obs_dim x N
   Matrix obs_buf_, act_buf_, xi_buf_, logp_buf_, mean_buf_;
-  Matrix base_buf_, qgrad_buf_;  // per-block baselines (K x batch) and dQ/da (stein)
+  Matrix base_buf_, qgrad_buf_;
+  // The critic's training data: the last critic_replay batches, a ring of
+  // batch-sized slots (the latest batch is fitted only after its baselines).
+  Matrix replay_obs_, replay_act_;
+  Vector replay_adv_;
+  long replay_filled_ = 0;  // per-block baselines (K x batch) and dQ/da (stein)
   estimator::BaselineWorkspace base_ws_;
   estimator::RowVector q_row_;
   MatrixD hessian_;

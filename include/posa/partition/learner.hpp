@@ -19,13 +19,20 @@ namespace posa::partition {
 
 struct LearnerConfig {
   // Fixed number of blocks K after the warm-up; 0 chooses K each update
-  // with auto_k(smoothed, tau).
+  // with auto_k(smoothed, tau, auto_rule).
   int subspaces = 0;
   // Average linkage recovered planted partitions best with a fixed K at
   // every noise level; single linkage (the paper's greedy) chains.
   SplitMethod method = SplitMethod::kAverageLinkage;
-  // auto_k's threshold relative to the median edge (only used when
-  // subspaces == 0); 2 was best of 1.5, 2, 2.5 and 3.
+  // How K is chosen when subspaces == 0. On the planted-partition study's
+  // synthetic noise the two rules are close (components 0.653, linkage
+  // 0.625 over all noise levels); on the statistic of a real critic in
+  // training (asdg on Quadratic-m40-k8) components found K = 1 or 2 (ARI
+  // <= 0.14) and linkage the true blocks (peak ARI 0.92), so linkage is the
+  // default (docs/RESULTS.md, "Partition learning in training").
+  AutoKRule auto_rule = AutoKRule::kLinkage;
+  // auto_k's threshold for auto_rule (only used when subspaces == 0);
+  // default_tau(auto_rule): 2 was best of 1.5, 2, 2.5 and 3 for components.
   double tau = 2.0;
   // alpha in Hbar_t = alpha Hbar_{t-1} + (1 - alpha) H_t, Hbar_0 = 0.
   // Larger alpha averages more noise away but follows a change in the

@@ -47,10 +47,36 @@ const char* split_method_choices();
 // used); a real asymmetry, a negative or non-finite entry is an Error.
 Partition split(const MatrixD& w, int k, SplitMethod method);
 
-// The number of blocks the graph suggests: edges not heavier than
-// tau * median(off-diagonal w) are dropped and K is the number of connected
-// components of what is left (so always in [1, m]). With tau = 0 exactly
-// the zero-weight edges are dropped.
+// How auto_k reads a number of blocks off the graph.
+enum class AutoKRule {
+  // Edges not heavier than tau * median(off-diagonal w) are dropped and K
+  // is the number of connected components of what is left. Single-linkage
+  // thresholding: one spurious edge above the threshold joins two blocks.
+  kComponents,
+  // Average-linkage agglomeration (as SplitMethod::kAverageLinkage) down
+  // to one group; a merge counts as within a block when the mean weight
+  // between the two groups exceeds tau times the median of the weights
+  // left between groups after it (the noise floor), and K is the number of
+  // groups after the last merge that does, so split(w, K, kAverageLinkage)
+  // returns exactly the groups the rule saw. One heavy edge barely moves a
+  // mean between groups, so it joins nothing.
+  kLinkage,
+};
+
+// "components" or "linkage"; anything else is an Error listing these.
+AutoKRule parse_auto_k_rule(const std::string& name);
+const char* auto_k_rule_name(AutoKRule rule);
+// The accepted names, for help texts: "components, linkage".
+const char* auto_k_rule_choices();
+// The tau each rule was tuned for (the thresholds are relative to different
+// reference levels, so one tau does not suit both).
+double default_tau(AutoKRule rule);
+
+// The number of blocks the graph suggests, always in [1, m]. With tau = 0
+// both rules join exactly along the positive-weight edges (components) or
+// positive-mean group pairs (linkage).
+int auto_k(const MatrixD& w, double tau, AutoKRule rule);
+// The components rule, kept for callers that predate the choice.
 int auto_k(const MatrixD& w, double tau);
 
 // Adjusted Rand index (Hubert & Arabie 1985) between two partitions of the
