@@ -128,10 +128,10 @@ int run_bench(const BenchOptions& opt) {
       if (raw1 > 0)
         std::printf("%-18s %10.0f %10.0f %10.0f %10.0f %8.1f%% %10.0f %8.1f%% %10.0f %8.1f%%\n",
                     id.c_str(), raw1, raw2, v1, v2, 100 * v2 / raw2, ppo, 100 * ppo / raw2, asdg,
-                    100 * asdg / ppo);
+                    ppo > 0 ? 100 * asdg / ppo : 0.0);
       else
         std::printf("%-18s %10s %10s %10.0f %10.0f %9s %10.0f %9s %10.0f %8.1f%%\n", id.c_str(),
-                    "-", "-", v1, v2, "-", ppo, "-", asdg, 100 * asdg / ppo);
+                    "-", "-", v1, v2, "-", ppo, "-", asdg, ppo > 0 ? 100 * asdg / ppo : 0.0);
       std::fflush(stdout);
     }
   }

@@ -5,7 +5,8 @@
 namespace posa {
 
 ThreadPool::ThreadPool(int num_threads) {
-  POSA_REQUIRE(num_threads >= 1, "thread count must be at least 1, got " + std::to_string(num_threads));
+  POSA_REQUIRE(num_threads >= 1,
+               "thread count must be at least 1, got " + std::to_string(num_threads));
   for (int w = 1; w < num_threads; ++w) workers_.emplace_back([this, w] { work(w); });
 }
 
@@ -18,9 +19,9 @@ ThreadPool::~ThreadPool() {
   for (auto& t : workers_) t.join();
 }
 
-void ThreadPool::run_share(int worker) {
-  const int stride = num_threads();
-  for (int i = worker; i < tasks_; i += stride) {
+void ThreadPool::run_share() {
+  for (int i = next_.fetch_add(1, std::memory_order_relaxed); i < tasks_;
+       i = next_.fetch_add(1, std::memory_order_relaxed)) {
     try {
       (*job_)(i);
     } catch (...) {
@@ -30,7 +31,7 @@ void ThreadPool::run_share(int worker) {
   }
 }
 
-void ThreadPool::work(int worker) {
+void ThreadPool::work(int /*worker*/) {
   long seen = 0;
   for (;;) {
     {
@@ -39,7 +40,7 @@ void ThreadPool::work(int worker) {
       if (stop_) return;
       seen = generation_;
     }
-    run_share(worker);
+    run_share();
     {
       std::lock_guard<std::mutex> lock(mutex_);
       if (--pending_ == 0) done_.notify_one();
@@ -58,10 +59,11 @@ void ThreadPool::run(int n, const std::function<void(int)>& fn) {
     tasks_ = n;
     pending_ = static_cast<int>(workers_.size());
     error_ = nullptr;
+    next_.store(0, std::memory_order_relaxed);
     ++generation_;
   }
   start_.notify_all();
-  run_share(0);
+  run_share();
   std::unique_lock<std::mutex> lock(mutex_);
   done_.wait(lock, [&] { return pending_ == 0; });
   job_ = nullptr;

@@ -1,9 +1,12 @@
 #pragma once
 // A fixed set of worker threads that run one indexed job at a time:
 // run(n, fn) calls fn(i) for i in [0, n) and returns when all are done.
-// Task i always runs on the same worker for the same (n, thread count), and
-// callers give each task its own data, so results never depend on timing.
+// Workers claim tasks one at a time from a shared counter, so a slow task
+// (an environment that resets) does not leave the other thread idle;
+// callers give each task its own data, so results never depend on which
+// thread ran a task or on timing.
 
+#include <atomic>
 #include <condition_variable>
 #include <functional>
 #include <mutex>
@@ -23,19 +26,20 @@ class ThreadPool {
 
   [[nodiscard]] int num_threads() const { return static_cast<int>(workers_.size()) + 1; }
 
-  // Runs fn(0..n-1), task i on worker i % num_threads(). Allocation-free.
+  // Runs fn(0..n-1) on all threads. Allocation-free.
   // An exception thrown by a task is rethrown here (the first one).
   void run(int n, const std::function<void(int)>& fn);
 
  private:
   void work(int worker);
-  void run_share(int worker);
+  void run_share();
 
   std::vector<std::thread> workers_;
   std::mutex mutex_;
   std::condition_variable start_, done_;
   const std::function<void(int)>* job_ = nullptr;
   int tasks_ = 0;
+  std::atomic<int> next_{0};
   int pending_ = 0;
   long generation_ = 0;
   bool stop_ = false;
