@@ -1,9 +1,13 @@
 // `posa bench [--json] [--env ID]`: throughput of the physics and of the
 // batched environments, beside the physical limit (the raw simulator).
 
+#include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
+#include <memory>
 #include <nlohmann/json.hpp>
+#include <thread>
 
 #include "commands.hpp"
 #include "posa/algo/trainer.hpp"
@@ -21,78 +25,182 @@ struct BenchOptions {
   std::vector<std::string> envs;
   double seconds = 1.0;
   int num_envs = 16;
-  int train_iterations = 3;
+  int train_iterations = 5;
 };
 
 double elapsed(Clock::time_point since) {
   return std::chrono::duration<double>(Clock::now() - since).count();
 }
 
+// The machines posa is benchmarked on share their cores: the speed of a
+// core drifts by tens of percent within seconds. A ratio of two rates is
+// only meaningful when both were measured at the same time, so every
+// figure is measured in short windows interleaved with the raw physics,
+// and the median over the rounds is reported.
+constexpr double kWindowSeconds = 0.1;
+
+double median(std::vector<double> v) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  const size_t n = v.size();
+  return n % 2 == 1 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
 // Environment steps per second that `mj_step` alone reaches on one thread
 // (simulator steps / frame skip), under random controls, restarting the
 // robot when it falls so that the state distribution stays realistic.
-double raw_env_sps(const std::string& id, double seconds) {
-  auto made = env::make_env(id);
-  auto* task = dynamic_cast<env::LocomotionEnv*>(made.get());
-  if (task == nullptr) return 0.0;
-  Rng rng(7);
-  std::vector<double> obs(static_cast<size_t>(task->obs_dim()));
-  task->reset(rng.next_u64(), obs);
-  const mjModel* m = task->model();
-  mjData* d = task->data();
-  long env_steps = 0;
-  const auto start = Clock::now();
-  while (true) {
-    for (int batch = 0; batch < 100; ++batch) {
-      for (int j = 0; j < m->nu; ++j)
-        d->ctrl[j] = rng.uniform(task->action_low()[j], task->action_high()[j]);
-      for (int s = 0; s < task->frame_skip(); ++s) mj_step(m, d);
-      ++env_steps;
-      if (!task->is_healthy() || env_steps % 1000 == 0) task->reset(rng.next_u64(), obs);
+class RawPhysics {
+ public:
+  explicit RawPhysics(const std::string& id) : env_(env::make_env(id)), rng_(7) {
+    task_ = dynamic_cast<env::LocomotionEnv*>(env_.get());
+    if (task_ == nullptr) return;
+    obs_.resize(static_cast<size_t>(task_->obs_dim()));
+    task_->reset(rng_.next_u64(), obs_);
+  }
+  [[nodiscard]] bool available() const { return task_ != nullptr; }
+
+  double measure(double seconds) {
+    const mjModel* m = task_->model();
+    mjData* d = task_->data();
+    long env_steps = 0;
+    const auto start = Clock::now();
+    do {
+      for (int batch = 0; batch < 50; ++batch) {
+        for (int j = 0; j < m->nu; ++j)
+          d->ctrl[j] = rng_.uniform(task_->action_low()[j], task_->action_high()[j]);
+        for (int s = 0; s < task_->frame_skip(); ++s) mj_step(m, d);
+        ++env_steps;
+        if (!task_->is_healthy() || ++since_reset_ >= 1000) {
+          task_->reset(rng_.next_u64(), obs_);
+          since_reset_ = 0;
+        }
+      }
+    } while (elapsed(start) < seconds);
+    return static_cast<double>(env_steps) / elapsed(start);
+  }
+
+ private:
+  std::unique_ptr<env::Env> env_;
+  env::LocomotionEnv* task_ = nullptr;
+  Rng rng_;
+  std::vector<double> obs_;
+  int since_reset_ = 0;
+};
+
+// A VecEnv stepped with a fixed cycle of random action batches.
+class VecEnvStepper {
+ public:
+  VecEnvStepper(const std::string& id, int num_envs, int threads)
+      : venv_(env::env_factory(id), num_envs, threads, 11) {
+    venv_.reset();
+    Rng rng(3);
+    for (int k = 0; k < 8; ++k) {
+      Matrix a(venv_.act_dim(), num_envs);
+      for (Index c = 0; c < a.cols(); ++c)
+        for (Index r = 0; r < a.rows(); ++r)
+          a(r, c) = static_cast<Scalar>(
+              rng.uniform(venv_.env(0).action_low()[r], venv_.env(0).action_high()[r]));
+      actions_.push_back(a);
     }
-    if (elapsed(start) >= seconds) break;
   }
-  return static_cast<double>(env_steps) / elapsed(start);
-}
 
-double vecenv_sps(const std::string& id, int num_envs, int threads, double seconds) {
-  env::VecEnv venv(env::env_factory(id), num_envs, threads, 11);
-  venv.reset();
-  Rng rng(3);
-  constexpr int kActionSets = 8;
-  std::vector<Matrix> actions;
-  for (int k = 0; k < kActionSets; ++k) {
-    Matrix a(venv.act_dim(), num_envs);
-    for (Index c = 0; c < a.cols(); ++c)
-      for (Index r = 0; r < a.rows(); ++r)
-        a(r, c) = static_cast<Scalar>(
-            rng.uniform(venv.env(0).action_low()[r], venv.env(0).action_high()[r]));
-    actions.push_back(a);
+  double measure(double seconds) {
+    long steps = 0;
+    const auto start = Clock::now();
+    do {
+      for (int k = 0; k < 8; ++k) {
+        venv_.step(actions_[next_++ % actions_.size()]);
+        steps += venv_.num_envs();
+      }
+    } while (elapsed(start) < seconds);
+    return static_cast<double>(steps) / elapsed(start);
   }
-  long steps = 0;
-  const auto start = Clock::now();
-  for (int k = 0;; ++k) {
-    venv.step(actions[static_cast<size_t>(k % kActionSets)]);
-    steps += num_envs;
-    if (k % 16 == 15 && elapsed(start) >= seconds) break;
-  }
-  return static_cast<double>(steps) / elapsed(start);
-}
 
-// End-to-end training throughput with the default settings (2 threads):
-// rollouts, advantages, baselines and the full update (and for asdg the
-// critic fit and the partition step), after one warm-up iteration.
-double train_sps(const std::string& id, const std::string& estimator, int iterations) {
-  algo::TrainConfig c;
-  c.env = id;
-  c.estimator = estimator;
-  c.threads = 2;
-  c.total_steps = static_cast<long>(c.steps_per_iteration) * (iterations + 1);
-  algo::Trainer trainer(c);
-  trainer.iterate();
-  const auto start = Clock::now();
-  for (int i = 0; i < iterations; ++i) trainer.iterate();
-  return static_cast<double>(iterations) * c.batch_size() / elapsed(start);
+ private:
+  env::VecEnv venv_;
+  std::vector<Matrix> actions_;
+  size_t next_ = 0;
+};
+
+// End-to-end training with the default settings (2 threads): rollouts,
+// advantages, baselines and the full update (and for asdg the critic fit
+// and the partition step). The first iteration is a warm-up.
+class TrainingRun {
+ public:
+  TrainingRun(const std::string& id, const std::string& estimator, int iterations) {
+    algo::TrainConfig c;
+    c.env = id;
+    c.estimator = estimator;
+    c.threads = 2;
+    c.total_steps = static_cast<long>(c.steps_per_iteration) * (iterations + 1);
+    batch_ = c.batch_size();
+    trainer_ = std::make_unique<algo::Trainer>(c);
+    trainer_->iterate();
+  }
+  // Steps per second of one timed iteration.
+  double iterate() {
+    const auto start = Clock::now();
+    trainer_->iterate();
+    return static_cast<double>(batch_) / elapsed(start);
+  }
+
+ private:
+  std::unique_ptr<algo::Trainer> trainer_;
+  int batch_ = 0;
+};
+
+struct TaskFigures {
+  double raw1 = 0, v1 = 0, v2 = 0, v2_over_raw2 = 0;
+  double raw2_concurrent = 0;  // two threads running raw physics at the same time
+  double ppo = 0, asdg = 0, ppo_over_raw2 = 0, asdg_over_ppo = 0;
+};
+
+TaskFigures measure_task(const std::string& id, const BenchOptions& opt) {
+  TaskFigures f;
+  RawPhysics raw(id);
+  VecEnvStepper one(id, opt.num_envs, 1);
+  VecEnvStepper two(id, opt.num_envs, 2);
+  const int rounds = std::max(3, static_cast<int>(std::lround(opt.seconds / kWindowSeconds)));
+  std::vector<double> raws, v1s, v2s, ratios, concurrent;
+  RawPhysics raw_b(id);  // the second thread's own simulator
+  for (int r = 0; r < rounds; ++r) {
+    const double raw1 = raw.available() ? raw.measure(kWindowSeconds) : 0.0;
+    if (raw.available()) {
+      double other = 0;
+      std::thread t([&] { other = raw_b.measure(kWindowSeconds); });
+      const double mine = raw.measure(kWindowSeconds);
+      t.join();
+      concurrent.push_back(mine + other);
+    }
+    v1s.push_back(one.measure(kWindowSeconds));
+    v2s.push_back(two.measure(kWindowSeconds));
+    if (raw.available()) {
+      raws.push_back(raw1);
+      ratios.push_back(v2s.back() / (2.0 * raw1));
+    }
+  }
+  f.raw1 = median(raws);
+  f.v1 = median(v1s);
+  f.v2 = median(v2s);
+  f.v2_over_raw2 = median(ratios);
+  f.raw2_concurrent = median(concurrent);
+  if (opt.train_iterations > 0) {
+    TrainingRun ppo(id, "ppo", opt.train_iterations);
+    TrainingRun asdg(id, "asdg", opt.train_iterations);
+    std::vector<double> ppos, asdgs, ppo_ratios, asdg_ratios;
+    for (int i = 0; i < opt.train_iterations; ++i) {
+      const double raw1 = raw.available() ? raw.measure(kWindowSeconds) : 0.0;
+      ppos.push_back(ppo.iterate());
+      asdgs.push_back(asdg.iterate());
+      if (raw.available()) ppo_ratios.push_back(ppos.back() / (2.0 * raw1));
+      asdg_ratios.push_back(asdgs.back() / ppos.back());
+    }
+    f.ppo = median(ppos);
+    f.asdg = median(asdgs);
+    f.ppo_over_raw2 = median(ppo_ratios);
+    f.asdg_over_ppo = median(asdg_ratios);
+  }
+  return f;
 }
 
 int run_bench(const BenchOptions& opt) {
@@ -103,35 +211,37 @@ int run_bench(const BenchOptions& opt) {
   for (const auto& id : ids) env::make_env(id);  // reject a bad id before measuring anything
   nlohmann::json tasks = nlohmann::json::array();
   if (!opt.json)
-    std::printf("%-18s %10s %10s %10s %10s %9s %10s %9s %10s %9s\n", "env", "raw_1t", "raw_2t",
-                "vecenv_1t", "vecenv_2t", "v2t/raw", "train_ppo", "ppo/raw", "train_asdg",
-                "asdg/ppo");
+    std::printf("%-18s %10s %10s %10s %10s %10s %9s %10s %9s %10s %9s\n", "env", "raw_1t", "raw_2t",
+                "raw_2t_run", "vecenv_1t", "vecenv_2t", "v2t/raw", "train_ppo", "ppo/raw",
+                "train_asdg", "asdg/ppo");
   for (const auto& id : ids) {
-    const double raw1 = raw_env_sps(id, opt.seconds);
-    const double raw2 = 2.0 * raw1;
-    const double v1 = vecenv_sps(id, opt.num_envs, 1, opt.seconds);
-    const double v2 = vecenv_sps(id, opt.num_envs, 2, opt.seconds);
-    const double ppo = opt.train_iterations > 0 ? train_sps(id, "ppo", opt.train_iterations) : 0.0;
-    const double asdg =
-        opt.train_iterations > 0 ? train_sps(id, "asdg", opt.train_iterations) : 0.0;
+    const TaskFigures f = measure_task(id, opt);
+    const bool physics = f.raw1 > 0;
+    const bool trained = f.ppo > 0;
     nlohmann::json row{
-        {"env", id}, {"num_envs", opt.num_envs}, {"vecenv_sps_1t", v1}, {"vecenv_sps_2t", v2}};
-    if (ppo > 0) row["train_sps"] = {{"ppo", ppo}, {"asdg", asdg}};
-    if (raw1 > 0) {
-      row["raw_sps_1t"] = raw1;
-      row["raw_sps_2t"] = raw2;
-      row["vecenv_2t_over_raw_2t"] = v2 / raw2;
-      if (ppo > 0) row["train_ppo_over_raw_2t"] = ppo / raw2;
+        {"env", id}, {"num_envs", opt.num_envs}, {"vecenv_sps_1t", f.v1}, {"vecenv_sps_2t", f.v2}};
+    if (trained) {
+      row["train_sps"] = {{"ppo", f.ppo}, {"asdg", f.asdg}};
+      row["train_asdg_over_ppo"] = f.asdg_over_ppo;
+    }
+    if (physics) {
+      row["raw_sps_1t"] = f.raw1;
+      row["raw_sps_2t"] = 2.0 * f.raw1;
+      row["raw_sps_2t_concurrent"] = f.raw2_concurrent;
+      row["vecenv_2t_over_raw_2t"] = f.v2_over_raw2;
+      if (trained) row["train_ppo_over_raw_2t"] = f.ppo_over_raw2;
     }
     tasks.push_back(row);
     if (!opt.json) {
-      if (raw1 > 0)
-        std::printf("%-18s %10.0f %10.0f %10.0f %10.0f %8.1f%% %10.0f %8.1f%% %10.0f %8.1f%%\n",
-                    id.c_str(), raw1, raw2, v1, v2, 100 * v2 / raw2, ppo, 100 * ppo / raw2, asdg,
-                    ppo > 0 ? 100 * asdg / ppo : 0.0);
+      if (physics)
+        std::printf(
+            "%-18s %10.0f %10.0f %10.0f %10.0f %10.0f %8.1f%% %10.0f %8.1f%% %10.0f %8.1f%%\n",
+            id.c_str(), f.raw1, 2.0 * f.raw1, f.raw2_concurrent, f.v1, f.v2, 100 * f.v2_over_raw2,
+            f.ppo, 100 * f.ppo_over_raw2, f.asdg, 100 * f.asdg_over_ppo);
       else
-        std::printf("%-18s %10s %10s %10.0f %10.0f %9s %10.0f %9s %10.0f %8.1f%%\n", id.c_str(),
-                    "-", "-", v1, v2, "-", ppo, "-", asdg, ppo > 0 ? 100 * asdg / ppo : 0.0);
+        std::printf("%-18s %10s %10s %10s %10.0f %10.0f %9s %10.0f %9s %10.0f %8.1f%%\n",
+                    id.c_str(), "-", "-", "-", f.v1, f.v2, "-", f.ppo, "-", f.asdg,
+                    100 * f.asdg_over_ppo);
       std::fflush(stdout);
     }
   }
@@ -139,10 +249,12 @@ int run_bench(const BenchOptions& opt) {
     std::printf("%s\n", nlohmann::json{{"tasks", tasks}}.dump(2).c_str());
   } else {
     std::printf(
-        "environment steps per second; raw = mj_step alone / frame skip (raw_2t = 2 x raw_1t); "
-        "VecEnv with %d environments; train = end-to-end ppo / asdg with the default settings, 2 "
-        "threads\n",
-        opt.num_envs);
+        "environment steps per second, medians over rounds of %.1f s windows interleaved with the "
+        "raw physics (ratios are medians of per-round ratios); raw = mj_step alone / frame skip "
+        "(raw_2t = 2 x raw_1t; raw_2t_run = two threads running it at once); VecEnv with %d "
+        "environments; train = end-to-end ppo / asdg with "
+        "the default settings, 2 threads\n",
+        kWindowSeconds, opt.num_envs);
   }
   return 0;
 }
@@ -154,7 +266,8 @@ void register_bench(CLI::App& app) {
   CLI::App* sub = app.add_subcommand("bench", "Throughput of physics and batched environments");
   sub->add_flag("--json", opt->json, "Print JSON");
   sub->add_option("--env", opt->envs, "Limit to these environment ids");
-  sub->add_option("--seconds", opt->seconds, "Measuring time per figure")
+  sub->add_option("--seconds", opt->seconds,
+                  "Measuring time per figure, split into interleaved 0.1 s windows")
       ->check(CLI::Range(0.05, 600.0));
   sub->add_option("--envs", opt->num_envs, "Environments in the VecEnv")
       ->check(CLI::Range(1, 4096));

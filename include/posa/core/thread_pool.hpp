@@ -5,6 +5,12 @@
 // (an environment that resets) does not leave the other thread idle;
 // callers give each task its own data, so results never depend on which
 // thread ran a task or on timing.
+//
+// A rollout calls run() once per environment step, a few hundred
+// microseconds of work; waking a sleeping thread through the kernel costs
+// tens of microseconds on a virtual machine. So both sides spin for a short
+// while (kSpin) before they sleep: back-to-back jobs never touch the kernel,
+// and an idle pool still sleeps.
 
 #include <atomic>
 #include <condition_variable>
@@ -40,9 +46,9 @@ class ThreadPool {
   const std::function<void(int)>* job_ = nullptr;
   int tasks_ = 0;
   std::atomic<int> next_{0};
-  int pending_ = 0;
-  long generation_ = 0;
-  bool stop_ = false;
+  std::atomic<int> pending_{0};
+  std::atomic<long> generation_{0};
+  std::atomic<bool> stop_{false};
   std::exception_ptr error_;
 };
 
