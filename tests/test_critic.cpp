@@ -10,6 +10,7 @@
 #include <cmath>
 #include <cstdint>
 #include <limits>
+#include <memory>
 #include <numeric>
 #include <string>
 #include <tuple>
@@ -719,6 +720,37 @@ TEST(CriticFitter, RejectsFewerSamplesThanMinibatches) {
   const FitData enough = noise_data(2, 3, 8, rng);
   EXPECT_NO_THROW(fitter.fit(p, adam, enough.obs, enough.act, enough.target, rng));
   EXPECT_EQ(adam.steps(), 16);  // epochs x minibatches
+}
+
+// The fit cuts every minibatch into two halves; run on a pool of either
+// size or without one, the parameters must come out bit-identical (odd
+// minibatch sizes, and a minibatch of one sample with an empty half).
+TEST(CriticFitter, ResultDoesNotDependOnThePool) {
+  const WideDeepCritic critic(fit_config(2, 3));
+  for (const auto& [n, minibatches] : {std::pair<Index, int>{45, 3}, {4, 4}}) {
+    Rng data_rng(40);
+    Vector p0(critic.num_params());
+    critic.init(p0.data(), data_rng);
+    const FitData d = noise_data(2, 3, n, data_rng);
+    std::vector<Vector> results;
+    std::vector<double> losses;
+    for (int threads : {0, 1, 2}) {
+      std::unique_ptr<ThreadPool> pool;
+      if (threads > 0) pool = std::make_unique<ThreadPool>(threads);
+      Vector p = p0;
+      nn::Adam adam(critic.num_params());
+      CriticFitter fitter(critic, {.epochs = 3, .minibatches = minibatches});
+      fitter.use_pool(pool.get());
+      Rng rng(41);
+      losses.push_back(fitter.fit(p, adam, d.obs, d.act, d.target, rng));
+      results.push_back(p);
+    }
+    EXPECT_NE(results[0], p0);
+    for (size_t i = 1; i < results.size(); ++i) {
+      EXPECT_EQ(results[i], results[0]) << "n " << n << ", case " << i;
+      EXPECT_EQ(losses[i], losses[0]);
+    }
+  }
 }
 
 TEST(CriticFitter, RejectsBadConfigAndData) {

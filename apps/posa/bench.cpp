@@ -140,19 +140,39 @@ class TrainingRun {
   // Steps per second of one timed iteration.
   double iterate() {
     const auto start = Clock::now();
-    trainer_->iterate();
+    times_.push_back(trainer_->iterate().times);
     return static_cast<double>(batch_) / elapsed(start);
+  }
+  [[nodiscard]] int steps_per_env() const { return trainer_->config().steps_per_env(); }
+
+  // Median milliseconds per iteration of each phase.
+  [[nodiscard]] nlohmann::ordered_json phases_ms() const {
+    const auto med = [&](double algo::PhaseTimes::*field) {
+      std::vector<double> v;
+      for (const auto& t : times_) v.push_back(1e3 * (t.*field));
+      return median(v);
+    };
+    return {{"inference", med(&algo::PhaseTimes::inference)},
+            {"env_step", med(&algo::PhaseTimes::env_step)},
+            {"advantages", med(&algo::PhaseTimes::advantages)},
+            {"policy_update", med(&algo::PhaseTimes::policy_update)},
+            {"value_update", med(&algo::PhaseTimes::value_update)},
+            {"critic_fit", med(&algo::PhaseTimes::critic_fit)},
+            {"partition", med(&algo::PhaseTimes::partition)}};
   }
 
  private:
   std::unique_ptr<algo::Trainer> trainer_;
   int batch_ = 0;
+  std::vector<algo::PhaseTimes> times_;
 };
 
 struct TaskFigures {
   double raw1 = 0, v1 = 0, v2 = 0, v2_over_raw2 = 0;
   double raw2_concurrent = 0;  // two threads running raw physics at the same time
   double ppo = 0, asdg = 0, ppo_over_raw2 = 0, asdg_over_ppo = 0;
+  nlohmann::ordered_json phases;  // per estimator, ms per iteration
+  int steps_per_env = 0;
 };
 
 TaskFigures measure_task(const std::string& id, const BenchOptions& opt) {
@@ -199,6 +219,8 @@ TaskFigures measure_task(const std::string& id, const BenchOptions& opt) {
     f.asdg = median(asdgs);
     f.ppo_over_raw2 = median(ppo_ratios);
     f.asdg_over_ppo = median(asdg_ratios);
+    f.phases = {{"ppo", ppo.phases_ms()}, {"asdg", asdg.phases_ms()}};
+    f.steps_per_env = ppo.steps_per_env();
   }
   return f;
 }
@@ -210,6 +232,7 @@ int run_bench(const BenchOptions& opt) {
            "Ant-v4",    "Humanoid-v4", "Quadratic-m40-k8"};
   for (const auto& id : ids) env::make_env(id);  // reject a bad id before measuring anything
   nlohmann::json tasks = nlohmann::json::array();
+  std::vector<std::pair<std::string, nlohmann::ordered_json>> phase_rows;
   if (!opt.json)
     std::printf("%-18s %10s %10s %10s %10s %10s %9s %10s %9s %10s %9s\n", "env", "raw_1t", "raw_2t",
                 "raw_2t_run", "vecenv_1t", "vecenv_2t", "v2t/raw", "train_ppo", "ppo/raw",
@@ -223,6 +246,9 @@ int run_bench(const BenchOptions& opt) {
     if (trained) {
       row["train_sps"] = {{"ppo", f.ppo}, {"asdg", f.asdg}};
       row["train_asdg_over_ppo"] = f.asdg_over_ppo;
+      row["phases_ms"] = f.phases;
+      row["steps_per_env"] = f.steps_per_env;
+      phase_rows.emplace_back(id, f.phases);
     }
     if (physics) {
       row["raw_sps_1t"] = f.raw1;
@@ -255,6 +281,18 @@ int run_bench(const BenchOptions& opt) {
         "environments; train = end-to-end ppo / asdg with "
         "the default settings, 2 threads\n",
         kWindowSeconds, opt.num_envs);
+    if (!phase_rows.empty()) {
+      std::printf("\n%-18s %-6s %10s %10s %10s %10s %10s %10s %10s\n", "phases (ms/iter)", "preset",
+                  "inference", "env_step", "advantages", "policy_upd", "value_upd", "critic_fit",
+                  "partition");
+      for (const auto& [id, phases] : phase_rows)
+        for (const auto& [name, p] : phases.items())
+          std::printf("%-18s %-6s %10.1f %10.1f %10.1f %10.1f %10.1f %10.1f %10.1f\n", id.c_str(),
+                      name.c_str(), p["inference"].get<double>(), p["env_step"].get<double>(),
+                      p["advantages"].get<double>(), p["policy_update"].get<double>(),
+                      p["value_update"].get<double>(), p["critic_fit"].get<double>(),
+                      p["partition"].get<double>());
+    }
   }
   return 0;
 }

@@ -136,6 +136,7 @@ Trainer::Trainer(TrainConfig config)
         *critic_, critic::CriticFitConfig{.epochs = config_.critic_epochs,
                                           .minibatches = config_.critic_minibatches,
                                           .learning_rate = config_.critic_lr});
+    critic_fitter_->use_pool(&venv_.pool());
   }
   if (critic_) {
     const Index slots = static_cast<Index>(config_.critic_replay) * config_.batch_size();
@@ -182,7 +183,39 @@ Trainer::Trainer(TrainConfig config)
   policy_grad_.setZero(policy_.num_params());
   value_grad_.setZero(value_net_.num_params());
   episode_returns_.reserve(static_cast<size_t>(batch));
+  minibatch_job_ = [this](int part) {
+    if (part == 0) {
+      policy_minibatch_gradient();
+    } else {
+      value_minibatch_gradient();
+    }
+  };
+  adam_job_ = [this](int part) {
+    if (part == 0) {
+      policy_adam_.step(policy_.params(), policy_grad_, mb_lr_);
+    } else {
+      value_adam_.step(value_params_, value_grad_, mb_lr_);
+    }
+  };
 }
+
+namespace {
+
+// Adds the seconds since the last lap to a phase total.
+class Lap {
+ public:
+  Lap() : last_(std::chrono::steady_clock::now()) {}
+  void to(double& total) {
+    const auto now = std::chrono::steady_clock::now();
+    total += std::chrono::duration<double>(now - last_).count();
+    last_ = now;
+  }
+
+ private:
+  std::chrono::steady_clock::time_point last_;
+};
+
+}  // namespace
 
 void Trainer::resize_block_buffers() {
   // Only on a partition change: K rows per sample.
@@ -217,6 +250,7 @@ void Trainer::collect_rollout(IterationStats& stats) {
   const Index n = config_.num_envs;
   resize_block_buffers();
   episode_returns_.clear();
+  Lap lap;
   for (Index t = 0; t < config_.steps_per_env(); ++t) {
     obs_buf_.middleCols(t * n, n) = obs_now_;
     policy_.sample(obs_now_, rng_, act_step_, xi_step_, roll_ws_);
@@ -227,6 +261,7 @@ void Trainer::collect_rollout(IterationStats& stats) {
     logp_buf_.middleCols(t * n, n) = logp_step_;
     values_.col(t) =
         value_net_.forward(value_params_.data(), obs_now_, value_cache_).transpose().cast<double>();
+    lap.to(stats.times.inference);
 
     venv_.step(act_step_);
     for (Index e = 0; e < n; ++e) {
@@ -254,6 +289,7 @@ void Trainer::collect_rollout(IterationStats& stats) {
     }
     for (const auto& ep : venv_.finished()) episode_returns_.push_back(ep.episode_return);
     normalize_current_obs();
+    lap.to(stats.times.env_step);
   }
   last_values_ =
       value_net_.forward(value_params_.data(), obs_now_, value_cache_).transpose().cast<double>();
@@ -311,12 +347,14 @@ void Trainer::update_critic_and_partition(IterationStats& stats) {
   replay_adv_.segment(slot, batch) = adv_flat_;
   replay_filled_ = std::min<long>(replay_filled_ + 1, config_.critic_replay);
   const Index n = replay_filled_ * batch;
+  Lap lap;
   stats.critic_loss = critic_fitter_->fit(critic_params_, *critic_adam_, replay_obs_.leftCols(n),
                                           replay_act_.leftCols(n), replay_adv_.head(n), rng_);
   check_finite("critic loss", stats.critic_loss);
   POSA_REQUIRE(critic_params_.allFinite(),
                "iteration " + std::to_string(iteration_ + 1) +
                    ": critic parameters are not finite; the last good checkpoint is kept");
+  lap.to(stats.times.critic_fit);
   if (!learner_) return;
   estimator::CriticActionValue q(*critic_, critic_params_,
                                  estimator::parse_hessian_statistic(config_.partition_statistic));
@@ -325,6 +363,7 @@ void Trainer::update_critic_and_partition(IterationStats& stats) {
   // The next rollout samples under the new partition, so its old
   // log-probabilities are those of the partition it was drawn under.
   if (!(next == policy_.partition())) policy_.set_partition(next);
+  lap.to(stats.times.partition);
 }
 
 void Trainer::update(IterationStats& stats) {
@@ -333,7 +372,7 @@ void Trainer::update(IterationStats& stats) {
   const double frac =
       config_.anneal_lr ? 1.0 - static_cast<double>(iteration_) / config_.num_iterations() : 1.0;
   const double lr = config_.learning_rate * frac;
-  const auto ent = static_cast<Scalar>(config_.entropy_coef);
+  mb_lr_ = lr;
   double policy_loss = 0, value_loss = 0, kl = 0, clip_frac = 0, grad_norm = 0;
   long count = 0;
   const bool stein = spec_.baseline == estimator::Baseline::kStein;
@@ -343,6 +382,7 @@ void Trainer::update(IterationStats& stats) {
       std::swap(perm_[static_cast<size_t>(i)],
                 perm_[static_cast<size_t>(rng_.below(static_cast<std::uint64_t>(i + 1)))]);
     for (int m = 0; m < config_.minibatches; ++m) {
+      Lap lap;  // the gather counts to the policy update
       for (Index j = 0; j < mb; ++j) {
         const Index s = perm_[static_cast<size_t>(m * mb + j)];
         mb_obs_.col(j) = obs_buf_.col(s);
@@ -357,56 +397,20 @@ void Trainer::update(IterationStats& stats) {
         mb_ret_[j] = ret_flat_[s];
         mb_val_old_[j] = val_flat_[s];
       }
-      policy_.log_prob_blocks(mb_obs_, mb_act_, mb_logp_new_, mb_ws_);
-      estimator::ControlVariate cv;
-      if (stein) {
-        // f(theta) = mu_theta(s) + L_theta xi at the current parameters.
-        policy_.factor(factor_);
-        mb_f_ = mb_ws_.mean;
-        mb_f_.noalias() += factor_ * mb_xi_;
-        cv = {
-            .partition = &policy_.partition(), .action_grad = &mb_qgrad_, .reparam_point = &mb_f_};
-      }
-      const estimator::SurrogateStats ss =
-          estimator::unified_surrogate(mb_logp_new_, mb_logp_old_, mb_adv_, config_.clip, cv,
-                                       mb_grad_logp_, stein ? &mb_grad_f_ : nullptr);
-      policy_grad_.setZero();
-      policy_.backward(mb_obs_, mb_ws_,
-                       {.log_prob = &mb_grad_logp_,
-                        .reparam = stein ? &mb_grad_f_ : nullptr,
-                        .xi = stein ? &mb_xi_ : nullptr,
-                        .entropy = -ent},
-                       policy_grad_.data());
-
-      const auto& v = value_net_.forward(value_params_.data(), mb_obs_, value_cache_);
-      double vl = 0.0;
-      const auto clip = static_cast<Scalar>(config_.clip);
-      const auto scale = static_cast<Scalar>(config_.value_coef / static_cast<double>(mb));
-      for (Index j = 0; j < mb; ++j) {
-        const Scalar diff = v(0, j) - mb_ret_[j];
-        Scalar grad = diff;  // d/dv of 0.5 (v - R)^2
-        Scalar loss = diff * diff;
-        if (config_.clip_value) {
-          // Value clipping as in the PPO reference code: the larger of the
-          // clipped and unclipped errors, around the rollout's value.
-          const Scalar vc = mb_val_old_[j] + std::clamp(v(0, j) - mb_val_old_[j], -clip, clip);
-          const Scalar dc = vc - mb_ret_[j];
-          if (dc * dc > loss) {
-            loss = dc * dc;
-            const bool inside = std::abs(v(0, j) - mb_val_old_[j]) < clip;
-            grad = inside ? dc : Scalar(0);
-          }
-        }
-        vl += 0.5 * static_cast<double>(loss);
-        mb_grad_v_(0, j) = scale * grad;
-      }
-      value_grad_.setZero();
-      value_net_.backward(value_params_.data(), mb_obs_, value_cache_, mb_grad_v_,
-                          value_grad_.data());
+      lap.to(stats.times.policy_update);
+      // The policy's and the value network's gradients share no state, so
+      // the two run side by side on the pool; the global norm clip and the
+      // Adam steps follow once both are in. The work per network is the same
+      // whatever the thread count, so results do not depend on it.
+      venv_.pool().run(2, minibatch_job_);
+      stats.times.policy_update += mb_seconds_[0];
+      stats.times.value_update += mb_seconds_[1];
+      lap = Lap();
       grad_norm += nn::clip_global_norm({&policy_grad_, &value_grad_}, config_.max_grad_norm);
-      policy_adam_.step(policy_.params(), policy_grad_, lr);
-      value_adam_.step(value_params_, value_grad_, lr);
-
+      venv_.pool().run(2, adam_job_);
+      lap.to(stats.times.policy_update);
+      const estimator::SurrogateStats& ss = mb_surrogate_;
+      const double vl = mb_value_loss_;
       policy_loss += ss.loss;
       value_loss += vl / static_cast<double>(mb);
       kl += ss.approx_kl;
@@ -432,14 +436,72 @@ void Trainer::update(IterationStats& stats) {
                    ": value parameters are not finite; the last good checkpoint is kept");
 }
 
+void Trainer::policy_minibatch_gradient() {
+  const auto start = std::chrono::steady_clock::now();
+  const bool stein = spec_.baseline == estimator::Baseline::kStein;
+  policy_.log_prob_blocks(mb_obs_, mb_act_, mb_logp_new_, mb_ws_);
+  estimator::ControlVariate cv;
+  if (stein) {
+    // f(theta) = mu_theta(s) + L_theta xi at the current parameters.
+    policy_.factor(factor_);
+    mb_f_ = mb_ws_.mean;
+    mb_f_.noalias() += factor_ * mb_xi_;
+    cv = {.partition = &policy_.partition(), .action_grad = &mb_qgrad_, .reparam_point = &mb_f_};
+  }
+  mb_surrogate_ = estimator::unified_surrogate(mb_logp_new_, mb_logp_old_, mb_adv_, config_.clip,
+                                               cv, mb_grad_logp_, stein ? &mb_grad_f_ : nullptr);
+  policy_grad_.setZero();
+  policy_.backward(mb_obs_, mb_ws_,
+                   {.log_prob = &mb_grad_logp_,
+                    .reparam = stein ? &mb_grad_f_ : nullptr,
+                    .xi = stein ? &mb_xi_ : nullptr,
+                    .entropy = -static_cast<Scalar>(config_.entropy_coef)},
+                   policy_grad_.data());
+  mb_seconds_[0] = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+}
+
+void Trainer::value_minibatch_gradient() {
+  const auto start = std::chrono::steady_clock::now();
+  const Index mb = mb_obs_.cols();
+  const auto& v = value_net_.forward(value_params_.data(), mb_obs_, mb_value_cache_);
+  double vl = 0.0;
+  const auto clip = static_cast<Scalar>(config_.clip);
+  const auto scale = static_cast<Scalar>(config_.value_coef / static_cast<double>(mb));
+  for (Index j = 0; j < mb; ++j) {
+    const Scalar diff = v(0, j) - mb_ret_[j];
+    Scalar grad = diff;  // d/dv of 0.5 (v - R)^2
+    Scalar loss = diff * diff;
+    if (config_.clip_value) {
+      // Value clipping as in the PPO reference code: the larger of the
+      // clipped and unclipped errors, around the rollout's value.
+      const Scalar vc = mb_val_old_[j] + std::clamp(v(0, j) - mb_val_old_[j], -clip, clip);
+      const Scalar dc = vc - mb_ret_[j];
+      if (dc * dc > loss) {
+        loss = dc * dc;
+        const bool inside = std::abs(v(0, j) - mb_val_old_[j]) < clip;
+        grad = inside ? dc : Scalar(0);
+      }
+    }
+    vl += 0.5 * static_cast<double>(loss);
+    mb_grad_v_(0, j) = scale * grad;
+  }
+  value_grad_.setZero();
+  value_net_.backward(value_params_.data(), mb_obs_, mb_value_cache_, mb_grad_v_,
+                      value_grad_.data());
+  mb_value_loss_ = vl;
+  mb_seconds_[1] = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+}
+
 IterationStats Trainer::iterate() {
   POSA_REQUIRE(!done(), "the run is complete (" + std::to_string(iteration_) + " iterations)");
   const auto start = std::chrono::steady_clock::now();
   IterationStats stats;
   collect_rollout(stats);
+  Lap lap;
   compute_advantages();
   stats.explained_variance = explained_variance(values_, returns_);
   compute_baselines(stats);
+  lap.to(stats.times.advantages);
   update(stats);
   update_critic_and_partition(stats);
   const double seconds =

@@ -306,6 +306,8 @@ template class WideDeepCriticT<double>;
 
 CriticFitter::CriticFitter(const WideDeepCritic& critic, CriticFitConfig config)
     : critic_(critic), config_(config), grad_(Vector::Zero(critic.num_params())) {
+  for (auto& shard : shards_) shard.grad.setZero(critic.num_params());
+  shard_job_ = [this](int s) { run_shard(s); };
   POSA_REQUIRE(config.epochs > 0,
                "critic fit epochs must be positive, got " + std::to_string(config.epochs));
   POSA_REQUIRE(config.minibatches > 0, "critic fit minibatches must be positive, got " +
@@ -334,6 +336,24 @@ void check_fit_data(const WideDeepCritic& critic, const Vector& params,
 
 }  // namespace
 
+void CriticFitter::run_shard(int s) {
+  Shard& sh = shards_[static_cast<size_t>(s)];
+  const Index cols = sh.obs.cols();
+  sh.sq_sum = 0.0;
+  sh.grad.setZero();
+  if (cols == 0) return;
+  for (Index j = 0; j < cols; ++j) {
+    const Index i = perm_[static_cast<size_t>(current_k_ * mb_ + sh.begin + j)];
+    sh.obs.col(j) = obs_->col(i);
+    sh.act.col(j) = act_->col(i);
+    sh.target[j] = (*target_)[i];
+  }
+  sh.grad_q = critic_.forward(params_, sh.obs, sh.act, sh.cache) - sh.target;
+  sh.sq_sum = sh.grad_q.cast<double>().squaredNorm();
+  sh.grad_q *= grad_scale_;
+  critic_.backward(params_, sh.obs, sh.act, sh.cache, sh.grad_q, sh.grad.data(), nullptr);
+}
+
 double CriticFitter::fit(Vector& params, nn::Adam& adam, const Eigen::Ref<const Matrix>& obs,
                          const Eigen::Ref<const Matrix>& act,
                          const Eigen::Ref<const Vector>& target, Rng& rng) {
@@ -342,16 +362,25 @@ double CriticFitter::fit(Vector& params, nn::Adam& adam, const Eigen::Ref<const 
   POSA_REQUIRE(batch >= config_.minibatches,
                "critic fit: " + std::to_string(batch) + " samples cannot fill " +
                    std::to_string(config_.minibatches) + " minibatches");
-  const Index mb = batch / config_.minibatches;
-  mb_obs_.resize(critic_.obs_dim(), mb);
-  mb_act_.resize(critic_.act_dim(), mb);
-  mb_target_.resize(mb);
-  grad_q_.resize(mb);
+  mb_ = batch / config_.minibatches;
+  for (int s = 0; s < kShards; ++s) {
+    Shard& sh = shards_[static_cast<size_t>(s)];
+    sh.begin = mb_ * s / kShards;
+    const Index cols = mb_ * (s + 1) / kShards - sh.begin;
+    sh.obs.resize(critic_.obs_dim(), cols);
+    sh.act.resize(critic_.act_dim(), cols);
+    sh.target.resize(cols);
+    sh.grad_q.resize(cols);
+  }
   perm_.resize(static_cast<size_t>(batch));
   std::iota(perm_.begin(), perm_.end(), Index{0});
+  params_ = params.data();
+  obs_ = &obs;
+  act_ = &act;
+  target_ = &target;
   // Loss = mean over the minibatch of (Q - target)^2, without a factor 1/2,
   // so the reported figure is the loss being minimised.
-  const auto grad_scale = static_cast<Scalar>(2.0 / static_cast<double>(mb));
+  grad_scale_ = static_cast<Scalar>(2.0 / static_cast<double>(mb_));
   double last_epoch = 0.0;
   for (int epoch = 0; epoch < config_.epochs; ++epoch) {
     for (Index i = batch - 1; i > 0; --i)
@@ -359,22 +388,27 @@ double CriticFitter::fit(Vector& params, nn::Adam& adam, const Eigen::Ref<const 
                 perm_[static_cast<size_t>(rng.below(static_cast<std::uint64_t>(i + 1)))]);
     double sum = 0.0;
     for (int k = 0; k < config_.minibatches; ++k) {
-      for (Index j = 0; j < mb; ++j) {
-        const Index s = perm_[static_cast<size_t>(k * mb + j)];
-        mb_obs_.col(j) = obs.col(s);
-        mb_act_.col(j) = act.col(s);
-        mb_target_[j] = target[s];
+      current_k_ = k;
+      if (pool_ != nullptr) {
+        pool_->run(kShards, shard_job_);
+      } else {
+        for (int s = 0; s < kShards; ++s) run_shard(s);
       }
-      grad_q_ = critic_.forward(params.data(), mb_obs_, mb_act_, cache_) - mb_target_;
-      sum += grad_q_.cast<double>().squaredNorm() / static_cast<double>(mb);
-      grad_q_ *= grad_scale;
-      grad_.setZero();
-      critic_.backward(params.data(), mb_obs_, mb_act_, cache_, grad_q_, grad_.data(), nullptr);
+      grad_ = shards_[0].grad;
+      double sq = shards_[0].sq_sum;
+      for (int s = 1; s < kShards; ++s) {
+        grad_ += shards_[static_cast<size_t>(s)].grad;
+        sq += shards_[static_cast<size_t>(s)].sq_sum;
+      }
+      sum += sq / static_cast<double>(mb_);
       if (config_.max_grad_norm > 0) nn::clip_global_norm({&grad_}, config_.max_grad_norm);
       adam.step(params, grad_, config_.learning_rate);
     }
     last_epoch = sum / config_.minibatches;
   }
+  obs_ = nullptr;
+  act_ = nullptr;
+  target_ = nullptr;
   POSA_REQUIRE(std::isfinite(last_epoch) && params.allFinite(),
                "critic fit diverged (non-finite loss or parameters)");
   return last_epoch;

@@ -10,14 +10,14 @@ namespace posa::nn {
 Adam::Adam(Index num_params, AdamConfig config)
     : config_(config), m_(Vector::Zero(num_params)), v_(Vector::Zero(num_params)) {
   POSA_REQUIRE(config.beta1 >= 0 && config.beta1 < 1 && config.beta2 >= 0 && config.beta2 < 1,
-          "Adam betas must lie in [0, 1)");
+               "Adam betas must lie in [0, 1)");
   POSA_REQUIRE(config.epsilon > 0, "Adam epsilon must be positive");
   POSA_REQUIRE(config.weight_decay >= 0, "weight decay must be non-negative");
 }
 
 void Adam::step(Eigen::Ref<Vector> params, const Eigen::Ref<const Vector>& grad, double lr) {
   POSA_REQUIRE(params.size() == m_.size() && grad.size() == m_.size(),
-          "Adam: parameter or gradient size differs from the optimiser's");
+               "Adam: parameter or gradient size differs from the optimiser's");
   ++t_;
   const auto b1 = static_cast<Scalar>(config_.beta1);
   const auto b2 = static_cast<Scalar>(config_.beta2);
@@ -32,13 +32,15 @@ void Adam::step(Eigen::Ref<Vector> params, const Eigen::Ref<const Vector>& grad,
   const auto step = static_cast<Scalar>(lr / c1);
   const auto sqrt_c2 = static_cast<Scalar>(std::sqrt(c2));
   const auto eps = static_cast<Scalar>(config_.epsilon);
-  const Index n = m_.size();
-  for (Index i = 0; i < n; ++i) {
-    const Scalar g = grad[i] + wd * params[i];
-    m_[i] = b1 * m_[i] + one_minus_b1 * g;
-    v_[i] = b2 * v_[i] + one_minus_b2 * g * g;
-    params[i] -= step * m_[i] / (std::sqrt(v_[i]) / sqrt_c2 + eps);
-  }
+  // Array expressions, so that Eigen vectorises the square root and the
+  // division (a scalar loop with std::sqrt does not vectorise: errno).
+  auto m = m_.array();
+  auto v = v_.array();
+  auto p = params.array();
+  const auto g = grad.array() + wd * p;
+  m = b1 * m + one_minus_b1 * g;
+  v = b2 * v + one_minus_b2 * g.square();
+  p -= step * m / (v.sqrt() / sqrt_c2 + eps);
 }
 
 void Adam::save(io::ByteWriter& out) const {
@@ -63,16 +65,15 @@ namespace {
 template <class Range>
 double joint_norm(const Range& grads) {
   double sum = 0.0;
-  for (const Vector* g : grads) {
-    const Index n = g->size();
-    for (Index i = 0; i < n; ++i) sum += static_cast<double>((*g)[i]) * static_cast<double>((*g)[i]);
-  }
+  for (const Vector* g : grads) sum += g->template cast<double>().squaredNorm();
   return std::sqrt(sum);
 }
 
 }  // namespace
 
-double global_norm(std::initializer_list<const Vector*> grads) { return joint_norm(grads); }
+double global_norm(std::initializer_list<const Vector*> grads) {
+  return joint_norm(grads);
+}
 
 double clip_global_norm(std::initializer_list<Vector*> grads, double max_norm) {
   const double norm = joint_norm(grads);

@@ -6,6 +6,7 @@
 
 #include <atomic>
 #include <filesystem>
+#include <functional>
 #include <memory>
 
 #include "posa/algo/config.hpp"
@@ -14,6 +15,7 @@
 #include "posa/env/vec_env.hpp"
 #include "posa/estimator/baselines.hpp"
 #include "posa/estimator/preset.hpp"
+#include "posa/estimator/surrogate.hpp"
 #include "posa/nn/adam.hpp"
 #include "posa/partition/learner.hpp"
 #include "posa/policy/gaussian_policy.hpp"
@@ -23,6 +25,18 @@ class Checkpoint;
 }
 
 namespace posa::algo {
+
+// Wall-clock seconds of one iteration's phases (for `posa bench` and
+// profiling; they sum to a little less than the iteration).
+struct PhaseTimes {
+  double inference = 0.0;      // policy sampling and value prediction in the rollout
+  double env_step = 0.0;       // VecEnv steps, observation and reward normalisation
+  double advantages = 0.0;     // GAE and the critic's baselines
+  double policy_update = 0.0;  // per minibatch: log-probabilities, surrogate, backward, Adam
+  double value_update = 0.0;   // per minibatch: value forward, backward, Adam
+  double critic_fit = 0.0;
+  double partition = 0.0;  // Hessian statistic and partition learner
+};
 
 struct IterationStats {
   long iteration = 0;
@@ -39,11 +53,15 @@ struct IterationStats {
   double critic_loss = 0.0, critic_explained_variance = 0.0;
   int subspaces = 1;
   std::string partition;
+  PhaseTimes times;
 };
 
 class Trainer {
  public:
   explicit Trainer(TrainConfig config);
+  // The pool jobs hold `this`.
+  Trainer(const Trainer&) = delete;
+  Trainer& operator=(const Trainer&) = delete;
   // Continues the run saved in `checkpoint`.
   static std::unique_ptr<Trainer> from_checkpoint(const io::Checkpoint& checkpoint);
 
@@ -75,6 +93,9 @@ class Trainer {
   void resize_block_buffers();
   void normalize_current_obs();
   void check_finite(const char* what, double value) const;
+  // The two halves of a minibatch step, run side by side.
+  void policy_minibatch_gradient();
+  void value_minibatch_gradient();
 
   TrainConfig config_;
   env::VecEnv venv_;
@@ -123,6 +144,11 @@ class Trainer {
   Matrix mb_xi_, mb_qgrad_, mb_f_, mb_grad_f_, factor_;
   Vector mb_ret_, mb_val_old_;
   Vector policy_grad_, value_grad_;
+  nn::Mlp::Cache mb_value_cache_;
+  estimator::SurrogateStats mb_surrogate_;
+  double mb_value_loss_ = 0.0, mb_lr_ = 0.0;
+  double mb_seconds_[2] = {0.0, 0.0};  // thread time of each half
+  std::function<void(int)> minibatch_job_, adam_job_;
   std::vector<double> episode_returns_;
 };
 

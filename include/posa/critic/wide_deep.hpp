@@ -13,9 +13,12 @@
 //   [state network | deep network | beta_1, beta_2]
 // with the state network's output rows ordered [w0 | w1 (m) | d (m) | V (m x n_fm, column-major)].
 
+#include <array>
+#include <functional>
 #include <vector>
 
 #include "posa/core/rng.hpp"
+#include "posa/core/thread_pool.hpp"
 #include "posa/core/types.hpp"
 #include "posa/nn/adam.hpp"
 #include "posa/nn/mlp.hpp"
@@ -120,6 +123,14 @@ struct CriticFitConfig {
 class CriticFitter {
  public:
   CriticFitter(const WideDeepCritic& critic, CriticFitConfig config);
+  CriticFitter(const CriticFitter&) = delete;  // the shard job holds `this`
+  CriticFitter& operator=(const CriticFitter&) = delete;
+
+  // Runs the two halves of every minibatch on this pool (null: in turn on
+  // the calling thread). Each minibatch is always cut into the same two
+  // halves and their gradients summed in the same order, so the result
+  // does not depend on the pool or its thread count.
+  void use_pool(ThreadPool* pool) { pool_ = pool; }
 
   // Fits params on obs (obs_dim x B), act (act_dim x B), target (B), with
   // the minibatch order drawn from rng. Returns the mean squared error over
@@ -132,12 +143,32 @@ class CriticFitter {
              const Eigen::Ref<const Matrix>& act, const Eigen::Ref<const Vector>& target);
 
  private:
+  static constexpr int kShards = 2;
+  struct Shard {
+    WideDeepCritic::Cache cache;
+    Matrix obs, act;
+    Eigen::Matrix<Scalar, 1, Eigen::Dynamic> target, grad_q;
+    Vector grad;
+    Index begin = 0;      // first column of the minibatch
+    double sq_sum = 0.0;  // sum of squared errors
+  };
+  // Gathers shard s's columns of minibatch current_k_ and computes its
+  // squared errors and gradient.
+  void run_shard(int s);
+
   const WideDeepCritic& critic_;
   CriticFitConfig config_;
-  WideDeepCritic::Cache cache_;
+  ThreadPool* pool_ = nullptr;
+  std::array<Shard, kShards> shards_;
+  std::function<void(int)> shard_job_;
+  // The fit in progress, read by run_shard.
+  const Scalar* params_ = nullptr;
+  const Eigen::Ref<const Matrix>* obs_ = nullptr;
+  const Eigen::Ref<const Matrix>* act_ = nullptr;
+  const Eigen::Ref<const Vector>* target_ = nullptr;
+  Index current_k_ = 0, mb_ = 0;
+  Scalar grad_scale_ = 0;
   WideDeepCritic::Cache eval_cache_;  // mse() on whole batches leaves the minibatch buffers alone
-  Matrix mb_obs_, mb_act_;
-  Eigen::Matrix<Scalar, 1, Eigen::Dynamic> mb_target_, grad_q_;
   Vector grad_;
   std::vector<Index> perm_;
 };

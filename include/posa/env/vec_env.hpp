@@ -30,6 +30,9 @@ class VecEnv {
 
   [[nodiscard]] int num_envs() const { return static_cast<int>(envs_.size()); }
   [[nodiscard]] int num_threads() const { return pool_.num_threads(); }
+  // The pool the environments step on, lent to other work between steps
+  // (one pool per process keeps two spinning pools off the same cores).
+  ThreadPool& pool() { return pool_; }
   [[nodiscard]] Index obs_dim() const { return obs_.rows(); }
   [[nodiscard]] Index act_dim() const { return envs_.front()->act_dim(); }
   [[nodiscard]] const Env& env(int i) const { return *envs_[static_cast<size_t>(i)]; }
