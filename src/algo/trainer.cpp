@@ -91,11 +91,14 @@ estimator::EstimatorSpec resolve(TrainConfig& c, Index act_dim) {
   return s;
 }
 
-double explained_variance(const MatrixD& values, const MatrixD& returns) {
-  const double var_ret = (returns.array() - returns.mean()).square().mean();
-  const MatrixD diff = returns - values;
-  const double var_diff = (diff.array() - diff.mean()).square().mean();
-  return var_ret > 0 ? 1.0 - var_diff / var_ret : 0.0;
+// 1 - Var[target - prediction] / Var[target] over two array expressions of
+// the same shape, without temporaries (it runs every iteration).
+template <class Target, class Prediction>
+double explained_variance(const Target& target, const Prediction& prediction) {
+  const double var_target = (target - target.mean()).square().mean();
+  const double mean_resid = (target - prediction).mean();
+  const double var_resid = ((target - prediction) - mean_resid).square().mean();
+  return var_target > 0 ? 1.0 - var_resid / var_target : 0.0;
 }
 
 }  // namespace
@@ -137,6 +140,9 @@ Trainer::Trainer(TrainConfig config)
                                           .minibatches = config_.critic_minibatches,
                                           .learning_rate = config_.critic_lr});
     critic_fitter_->use_pool(&venv_.pool());
+    // Held across iterations: its buffers keep their size.
+    action_value_ = std::make_unique<estimator::CriticActionValue>(
+        *critic_, critic_params_, estimator::parse_hessian_statistic(config_.partition_statistic));
   }
   if (critic_) {
     const Index slots = static_cast<Index>(config_.critic_replay) * config_.batch_size();
@@ -323,14 +329,10 @@ void Trainer::compute_baselines(IterationStats& stats) {
   if (!critic_) return;
   // The critic as it stood before it saw this batch (ESTIMATORS.md: no
   // sample's baseline may depend on its own action through the fit).
-  estimator::CriticActionValue q(*critic_, critic_params_);
+  estimator::CriticActionValue& q = *action_value_;
   q.value(obs_buf_, act_buf_, q_row_);
-  const double var =
-      (adv_flat_.cast<double>().array() - adv_flat_.cast<double>().mean()).square().mean();
-  const Eigen::ArrayXd resid =
-      adv_flat_.cast<double>().array() - q_row_.transpose().cast<double>().array();
-  const double var_resid = (resid - resid.mean()).square().mean();
-  stats.critic_explained_variance = var > 0 ? 1.0 - var_resid / var : 0.0;
+  stats.critic_explained_variance = explained_variance(
+      adv_flat_.cast<double>().array(), q_row_.transpose().cast<double>().array());
   estimator::compute_baselines(
       q, spec_.baseline, policy_.partition(), obs_buf_, act_buf_, mean_buf_, base_buf_,
       spec_.baseline == estimator::Baseline::kStein ? &qgrad_buf_ : nullptr, base_ws_);
@@ -356,9 +358,7 @@ void Trainer::update_critic_and_partition(IterationStats& stats) {
                    ": critic parameters are not finite; the last good checkpoint is kept");
   lap.to(stats.times.critic_fit);
   if (!learner_) return;
-  estimator::CriticActionValue q(*critic_, critic_params_,
-                                 estimator::parse_hessian_statistic(config_.partition_statistic));
-  q.hessian_statistic(obs_buf_, act_buf_, hessian_);
+  action_value_->hessian_statistic(obs_buf_, act_buf_, hessian_);
   const Partition& next = learner_->update(hessian_);
   // The next rollout samples under the new partition, so its old
   // log-probabilities are those of the partition it was drawn under.
@@ -499,7 +499,7 @@ IterationStats Trainer::iterate() {
   collect_rollout(stats);
   Lap lap;
   compute_advantages();
-  stats.explained_variance = explained_variance(values_, returns_);
+  stats.explained_variance = explained_variance(returns_.array(), values_.array());
   compute_baselines(stats);
   lap.to(stats.times.advantages);
   update(stats);

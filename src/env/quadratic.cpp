@@ -254,8 +254,18 @@ QuadraticTask::QuadraticTask(const QuadraticSpec& spec)
 
 double QuadraticTask::reward(const Eigen::Ref<const VectorD>& s,
                              const Eigen::Ref<const VectorD>& a) const {
-  const VectorD d = a - w_ * s;
-  return -d.dot(h_ * d) / static_cast<double>(spec_.m);
+  VectorD diff, h_diff;
+  return reward(s, a, diff, h_diff);
+}
+
+double QuadraticTask::reward(const Eigen::Ref<const VectorD>& s, const Eigen::Ref<const VectorD>& a,
+                             VectorD& diff, VectorD& h_diff) const {
+  diff.resize(a.size());
+  h_diff.resize(a.size());
+  diff = a;
+  diff.noalias() -= w_ * s;
+  h_diff.noalias() = h_ * diff;
+  return -diff.dot(h_diff) / static_cast<double>(spec_.m);
 }
 
 double QuadraticTask::expected_reward(const Eigen::Ref<const VectorD>& s,
@@ -283,6 +293,8 @@ QuadraticEnv::QuadraticEnv(const QuadraticSpec& spec) : task_(spec) {
   low_ = VectorD::Constant(m, -spec.bound);
   high_ = VectorD::Constant(m, spec.bound);
   state_ = VectorD::Zero(m);
+  diff_ = VectorD::Zero(m);
+  h_diff_ = VectorD::Zero(m);
   clipped_ = VectorD::Zero(m);
 }
 
@@ -331,7 +343,7 @@ StepResult QuadraticEnv::step(std::span<const double> action, std::span<double> 
                                                         " values, expected " + std::to_string(m));
   validate_and_clip(*this, action, std::span<double>(clipped_.data(), static_cast<size_t>(m)));
   StepResult result;
-  result.reward = task_.reward(state_, clipped_);
+  result.reward = task_.reward(state_, clipped_, diff_, h_diff_);
   ++steps_;
   draw_state();
   Eigen::Map<VectorD>(obs.data(), m) = state_;

@@ -13,6 +13,7 @@
 #include "posa/critic/wide_deep.hpp"
 #include "posa/env/normalize.hpp"
 #include "posa/env/vec_env.hpp"
+#include "posa/estimator/action_value.hpp"
 #include "posa/estimator/baselines.hpp"
 #include "posa/estimator/preset.hpp"
 #include "posa/estimator/surrogate.hpp"
@@ -111,6 +112,7 @@ class Trainer {
   Vector critic_params_;
   std::unique_ptr<nn::Adam> critic_adam_;
   std::unique_ptr<critic::CriticFitter> critic_fitter_;
+  std::unique_ptr<estimator::CriticActionValue> action_value_;  // the critic as Q(s, a)
   std::unique_ptr<partition::PartitionLearner> learner_;
   Rng rng_;
   long iteration_ = 0;

@@ -47,6 +47,10 @@ class QuadraticTask {
   // r(s, a) for an action already clipped to the bounds.
   [[nodiscard]] double reward(const Eigen::Ref<const VectorD>& s,
                               const Eigen::Ref<const VectorD>& a) const;
+  // The same into caller-owned buffers of size m (no allocation: the
+  // environment calls this every step).
+  [[nodiscard]] double reward(const Eigen::Ref<const VectorD>& s, const Eigen::Ref<const VectorD>& a,
+                              VectorD& diff, VectorD& h_diff) const;
 
   // E[r | s] for a ~ N(mu, L L^T), ignoring the action clip (exact when the
   // policy's mass outside the bounds is negligible):
@@ -97,6 +101,7 @@ class QuadraticEnv final : public Env {
 
   QuadraticTask task_;
   VectorD low_, high_, state_, clipped_;
+  VectorD diff_, h_diff_;  // reward scratch
   Rng rng_;
   int steps_ = 0;
   bool active_ = false;  // reset() called and the episode not yet truncated
