@@ -185,6 +185,25 @@ TEST(Trainer, BadSettingsAreRejected) {
   EXPECT_THROW(Trainer{c}, Error);
 }
 
+// Without --gamma the run takes the task's discount: 0 for the quadratic
+// tasks (an action changes only its own reward), also inside composites,
+// 0.99 for locomotion; a given value always wins. The resolved value is in
+// the config that config.json and the checkpoint record.
+TEST(Trainer, DiscountDefaultsToTheTasks) {
+  const std::vector<std::pair<std::string, double>> cases = {
+      {"Hopper-v4", 0.99}, {"Quadratic-m6-k2", 0.0}, {"2x-Quadratic-m4-k2", 0.0}};
+  for (const auto& [env, expected] : cases) {
+    TrainConfig c = small_config(env, 1);
+    c.gamma = -1.0;
+    EXPECT_EQ(Trainer(c).config().gamma, expected) << env;
+    c.gamma = 0.5;
+    EXPECT_EQ(Trainer(c).config().gamma, 0.5) << env;
+  }
+  TrainConfig c = small_config("Hopper-v4", 1);
+  c.gamma = -0.5;
+  EXPECT_THROW(Trainer{c}, Error);
+}
+
 TEST(Trainer, NonFiniteUpdatesStopWithAMessage) {
   TrainConfig c = small_config("Hopper-v4", 20);
   c.learning_rate = 1e30;

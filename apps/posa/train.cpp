@@ -212,9 +212,10 @@ void register_train(CLI::App& app) {
       ->capture_default_str();
   sub->add_option("--anneal-lr", c.anneal_lr, "Anneal the learning rate linearly to 0")
       ->capture_default_str();
-  sub->add_option("--gamma", c.gamma, "Discount")
-      ->check(CLI::Range(0.0, 1.0))
-      ->capture_default_str();
+  sub->add_option("--gamma", c.gamma,
+                  "Discount in [0, 1]; default the task's: 0.99, and 0 for the quadratic tasks, "
+                  "where an action affects only its own step's reward")
+      ->check(CLI::Range(0.0, 1.0));
   sub->add_option("--gae-lambda", c.gae_lambda, "GAE lambda")
       ->check(CLI::Range(0.0, 1.0))
       ->capture_default_str();

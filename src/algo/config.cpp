@@ -6,18 +6,19 @@
 
 namespace posa::algo {
 
-#define POSA_CONFIG_FIELDS(X)                                                                  \
-  X(env)                                                                                       \
-  X(env_args)                                                                                  \
-  X(estimator) X(seed) X(total_steps) X(num_envs) X(threads) X(checkpoint_every)               \
-      X(steps_per_iteration) X(epochs) X(minibatches) X(learning_rate) X(anneal_lr) X(gamma)   \
-          X(gae_lambda) X(clip) X(clip_value) X(value_coef) X(entropy_coef) X(max_grad_norm)   \
-              X(adam_epsilon) X(normalize_obs) X(scale_reward) X(obs_clip) X(reward_clip)      \
-                  X(policy_hidden) X(value_hidden) X(activation) X(init_log_std) X(subspaces)  \
-                      X(baseline) X(covariance) X(critic_hidden) X(critic_fm) X(critic_epochs) \
-                          X(critic_minibatches) X(critic_lr) X(critic_weight_decay)            \
-                              X(critic_replay) X(partition_method) X(partition_auto_rule)      \
-                                  X(partition_tau) X(partition_smoothing) X(partition_warmup)  \
+#define POSA_CONFIG_FIELDS(X)                                                                 \
+  X(env)                                                                                      \
+  X(env_args)                                                                                 \
+  X(estimator)                                                                                \
+  X(seed) X(total_steps) X(num_envs) X(threads) X(checkpoint_every) X(steps_per_iteration)    \
+      X(epochs) X(minibatches) X(learning_rate) X(anneal_lr) X(gamma) X(gae_lambda) X(clip)   \
+          X(clip_value) X(value_coef) X(entropy_coef) X(max_grad_norm) X(adam_epsilon)        \
+              X(normalize_obs) X(scale_reward) X(obs_clip) X(reward_clip) X(policy_hidden)    \
+                  X(value_hidden) X(activation) X(init_log_std) X(subspaces) X(baseline)      \
+                      X(covariance) X(critic_hidden) X(critic_fm) X(critic_epochs)            \
+                          X(critic_minibatches) X(critic_lr) X(critic_weight_decay)           \
+                              X(critic_replay) X(partition_method) X(partition_auto_rule)     \
+                                  X(partition_tau) X(partition_smoothing) X(partition_warmup) \
                                       X(partition_patience) X(partition_statistic)
 
 long TrainConfig::num_iterations() const {
@@ -36,7 +37,8 @@ void TrainConfig::validate() const {
                "--minibatches must lie in 1.." + std::to_string(batch_size()));
   POSA_REQUIRE(epochs >= 1, "--epochs must be at least 1");
   POSA_REQUIRE(learning_rate > 0, "--lr must be positive");
-  POSA_REQUIRE(gamma >= 0 && gamma <= 1, "--gamma must lie in [0, 1]");
+  POSA_REQUIRE(gamma <= 1 && (gamma >= 0 || gamma == -1.0),
+               "--gamma must lie in [0, 1] (or be -1: the task's default)");
   POSA_REQUIRE(gae_lambda >= 0 && gae_lambda <= 1, "--gae-lambda must lie in [0, 1]");
   POSA_REQUIRE(clip > 0 && clip < 1, "--clip must lie in (0, 1)");
   POSA_REQUIRE(max_grad_norm > 0, "--max-grad-norm must be positive");

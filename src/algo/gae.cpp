@@ -4,7 +4,8 @@
 
 namespace posa::algo {
 
-void compute_gae(const GaeInput& in, double gamma, double lambda, MatrixD& advantages, MatrixD& returns) {
+void compute_gae(const GaeInput& in, double gamma, double lambda, MatrixD& advantages,
+                 MatrixD& returns) {
   const MatrixD& r = *in.rewards;
   const MatrixD& v = *in.values;
   const Index n = r.rows();

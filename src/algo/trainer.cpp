@@ -80,11 +80,12 @@ partition::LearnerConfig learner_config(const TrainConfig& c,
   return l;
 }
 
-// Resolves the estimator and writes the resolved choices back, so that the
-// run's config.json says exactly what ran.
-estimator::EstimatorSpec resolve(TrainConfig& c, Index act_dim) {
+// Resolves the estimator and the task's default discount and writes the
+// resolved choices back, so that the run's config.json says exactly what ran.
+estimator::EstimatorSpec resolve(TrainConfig& c, const env::VecEnv& venv) {
+  if (c.gamma < 0) c.gamma = venv.env(0).default_discount();
   estimator::EstimatorSpec s = estimator::resolve_estimator(
-      c.estimator, c.subspaces, c.baseline, c.covariance, static_cast<int>(act_dim));
+      c.estimator, c.subspaces, c.baseline, c.covariance, static_cast<int>(venv.act_dim()));
   c.subspaces = s.subspaces;
   c.baseline = estimator::baseline_name(s.baseline);
   c.covariance = policy::covariance_name(s.covariance);
@@ -107,7 +108,7 @@ Trainer::Trainer(TrainConfig config)
     : config_(validated(config)),
       venv_(env::env_factory(config_.env, parse_args(config_.env_args)), config_.num_envs,
             config_.threads, config_.seed),
-      spec_(resolve(config_, venv_.act_dim())),
+      spec_(resolve(config_, venv_)),
       policy_(policy_config(config_, venv_.obs_dim(), venv_.act_dim(), spec_.covariance),
               initial_partition(spec_, venv_)),
       value_net_(venv_.obs_dim(), to_index(config_.value_hidden), 1,
@@ -331,8 +332,8 @@ void Trainer::compute_baselines(IterationStats& stats) {
   // sample's baseline may depend on its own action through the fit).
   estimator::CriticActionValue& q = *action_value_;
   q.value(obs_buf_, act_buf_, q_row_);
-  stats.critic_explained_variance = explained_variance(
-      adv_flat_.cast<double>().array(), q_row_.transpose().cast<double>().array());
+  stats.critic_explained_variance = explained_variance(adv_flat_.cast<double>().array(),
+                                                       q_row_.transpose().cast<double>().array());
   estimator::compute_baselines(
       q, spec_.baseline, policy_.partition(), obs_buf_, act_buf_, mean_buf_, base_buf_,
       spec_.baseline == estimator::Baseline::kStein ? &qgrad_buf_ : nullptr, base_ws_);

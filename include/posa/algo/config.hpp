@@ -28,7 +28,7 @@ struct TrainConfig {
   int minibatches = 32;
   double learning_rate = 3e-4;
   bool anneal_lr = true;
-  double gamma = 0.99;
+  double gamma = -1.0;  // < 0: the task's default discount (0.99; 0 for bandit tasks)
   double gae_lambda = 0.95;
   double clip = 0.2;
   bool clip_value = true;

@@ -23,6 +23,9 @@ class CompositeEnv final : public Env {
   [[nodiscard]] const VectorD& action_low() const override { return low_; }
   [[nodiscard]] const VectorD& action_high() const override { return high_; }
   [[nodiscard]] int horizon() const override { return copies_.front()->horizon(); }
+  [[nodiscard]] double default_discount() const override {
+    return copies_.front()->default_discount();
+  }
   [[nodiscard]] std::optional<Partition> true_partition() const override { return partition_; }
   [[nodiscard]] std::string model_xml() const override { return copies_.front()->model_xml(); }
   void reset(std::uint64_t seed, std::span<double> obs) override;

@@ -37,6 +37,11 @@ class Env {
   [[nodiscard]] virtual int horizon() const = 0;
   // The action blocks that truly interact, where the task knows them.
   [[nodiscard]] virtual std::optional<Partition> true_partition() const { return std::nullopt; }
+  // The discount the trainer uses unless told otherwise. Tasks whose actions
+  // affect only their own step's reward (contextual bandits) say 0: any
+  // other discount adds later steps' rewards, which the action cannot
+  // change, to its advantage as pure noise.
+  [[nodiscard]] virtual double default_discount() const { return 0.99; }
   // The MJCF file the task loads (MuJoCo tasks only; empty otherwise).
   [[nodiscard]] virtual std::string model_xml() const { return {}; }
 

@@ -49,8 +49,9 @@ class QuadraticTask {
                               const Eigen::Ref<const VectorD>& a) const;
   // The same into caller-owned buffers of size m (no allocation: the
   // environment calls this every step).
-  [[nodiscard]] double reward(const Eigen::Ref<const VectorD>& s, const Eigen::Ref<const VectorD>& a,
-                              VectorD& diff, VectorD& h_diff) const;
+  [[nodiscard]] double reward(const Eigen::Ref<const VectorD>& s,
+                              const Eigen::Ref<const VectorD>& a, VectorD& diff,
+                              VectorD& h_diff) const;
 
   // E[r | s] for a ~ N(mu, L L^T), ignoring the action clip (exact when the
   // policy's mass outside the bounds is negligible):
@@ -82,6 +83,8 @@ class QuadraticEnv final : public Env {
   [[nodiscard]] const VectorD& action_low() const override { return low_; }
   [[nodiscard]] const VectorD& action_high() const override { return high_; }
   [[nodiscard]] int horizon() const override { return task_.spec().horizon; }
+  // A fresh state every step that no action influences: a contextual bandit.
+  [[nodiscard]] double default_discount() const override { return 0.0; }
   [[nodiscard]] std::optional<Partition> true_partition() const override {
     return task_.partition();
   }

@@ -19,9 +19,9 @@ namespace posa::env {
 using EnvArgs = std::map<std::string, std::string>;
 
 struct EnvInfo {
-  std::string id;          // canonical id (without options)
+  std::string id;  // canonical id (without options)
   std::string description;
-  std::string options;     // documentation of the accepted options, empty if none
+  std::string options;  // documentation of the accepted options, empty if none
 };
 
 // The ids posa offers (families such as Quadratic-m<M>-k<K> are listed
