@@ -155,6 +155,7 @@ class TrainingRun {
     return {{"inference", med(&algo::PhaseTimes::inference)},
             {"env_step", med(&algo::PhaseTimes::env_step)},
             {"advantages", med(&algo::PhaseTimes::advantages)},
+            {"update", med(&algo::PhaseTimes::update)},
             {"policy_update", med(&algo::PhaseTimes::policy_update)},
             {"value_update", med(&algo::PhaseTimes::value_update)},
             {"critic_fit", med(&algo::PhaseTimes::critic_fit)},
@@ -279,17 +280,20 @@ int run_bench(const BenchOptions& opt) {
         "raw physics (ratios are medians of per-round ratios); raw = mj_step alone / frame skip "
         "(raw_2t = 2 x raw_1t; raw_2t_run = two threads running it at once); VecEnv with %d "
         "environments; train = end-to-end ppo / asdg with "
-        "the default settings, 2 threads\n",
+        "the default settings, 2 threads; phases: medians in ms per iteration, update is "
+        "wall-clock, "
+        "policy_thr and value_thr are thread time summed over the update's two threads\n",
         kWindowSeconds, opt.num_envs);
     if (!phase_rows.empty()) {
-      std::printf("\n%-18s %-6s %10s %10s %10s %10s %10s %10s %10s\n", "phases (ms/iter)", "preset",
-                  "inference", "env_step", "advantages", "policy_upd", "value_upd", "critic_fit",
-                  "partition");
+      std::printf("\n%-18s %-6s %10s %10s %10s %10s %10s %10s %10s %10s\n", "phases (ms/iter)",
+                  "preset", "inference", "env_step", "advantages", "update", "policy_thr",
+                  "value_thr", "critic_fit", "partition");
       for (const auto& [id, phases] : phase_rows)
         for (const auto& [name, p] : phases.items())
-          std::printf("%-18s %-6s %10.1f %10.1f %10.1f %10.1f %10.1f %10.1f %10.1f\n", id.c_str(),
-                      name.c_str(), p["inference"].get<double>(), p["env_step"].get<double>(),
-                      p["advantages"].get<double>(), p["policy_update"].get<double>(),
+          std::printf("%-18s %-6s %10.1f %10.1f %10.1f %10.1f %10.1f %10.1f %10.1f %10.1f\n",
+                      id.c_str(), name.c_str(), p["inference"].get<double>(),
+                      p["env_step"].get<double>(), p["advantages"].get<double>(),
+                      p["update"].get<double>(), p["policy_update"].get<double>(),
                       p["value_update"].get<double>(), p["critic_fit"].get<double>(),
                       p["partition"].get<double>());
     }

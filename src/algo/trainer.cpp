@@ -179,24 +179,25 @@ Trainer::Trainer(TrainConfig config)
   ret_flat_.setZero(batch);
   val_flat_.setZero(batch);
   perm_.resize(static_cast<size_t>(batch));
-  mb_obs_.setZero(obs_dim, mb);
-  mb_act_.setZero(act_dim, mb);
-  mb_xi_.setZero(act_dim, mb);
-  mb_qgrad_.setZero(act_dim, mb);
+  for (int h = 0; h < 2; ++h) {
+    MinibatchHalf& half = halves_[static_cast<size_t>(h)];
+    half.begin = mb * h / 2;
+    const Index cols = mb * (h + 1) / 2 - half.begin;
+    half.obs.setZero(obs_dim, cols);
+    half.act.setZero(act_dim, cols);
+    half.xi.setZero(act_dim, cols);
+    half.qgrad.setZero(act_dim, cols);
+    half.grad_v.setZero(1, cols);
+    half.ret.setZero(cols);
+    half.val_old.setZero(cols);
+    half.policy_grad.setZero(policy_.num_params());
+    half.value_grad.setZero(value_net_.num_params());
+  }
   resize_block_buffers();
-  mb_grad_v_.setZero(1, mb);
-  mb_ret_.setZero(mb);
-  mb_val_old_.setZero(mb);
   policy_grad_.setZero(policy_.num_params());
   value_grad_.setZero(value_net_.num_params());
   episode_returns_.reserve(static_cast<size_t>(batch));
-  minibatch_job_ = [this](int part) {
-    if (part == 0) {
-      policy_minibatch_gradient();
-    } else {
-      value_minibatch_gradient();
-    }
-  };
+  minibatch_job_ = [this](int h) { minibatch_half(h); };
   adam_job_ = [this](int part) {
     if (part == 0) {
       policy_adam_.step(policy_.params(), policy_grad_, mb_lr_);
@@ -227,10 +228,13 @@ class Lap {
 void Trainer::resize_block_buffers() {
   // Only on a partition change: K rows per sample.
   const Index k = policy_.partition().num_blocks();
-  const Index batch = config_.batch_size(), mb = config_.minibatch_size();
+  const Index batch = config_.batch_size();
   if (logp_buf_.rows() != k) logp_buf_.setZero(k, batch);
-  if (mb_logp_old_.rows() != k || mb_logp_old_.cols() != mb) mb_logp_old_.setZero(k, mb);
-  if (mb_adv_.rows() != k || mb_adv_.cols() != mb) mb_adv_.setZero(k, mb);
+  for (auto& half : halves_) {
+    const Index cols = half.obs.cols();
+    if (half.logp_old.rows() != k) half.logp_old.setZero(k, cols);
+    if (half.adv.rows() != k) half.adv.setZero(k, cols);
+  }
   if (base_buf_.rows() != k || base_buf_.cols() != batch) base_buf_.setZero(k, batch);
 }
 
@@ -376,42 +380,32 @@ void Trainer::update(IterationStats& stats) {
   mb_lr_ = lr;
   double policy_loss = 0, value_loss = 0, kl = 0, clip_frac = 0, grad_norm = 0;
   long count = 0;
-  const bool stein = spec_.baseline == estimator::Baseline::kStein;
   for (Index i = 0; i < batch; ++i) perm_[static_cast<size_t>(i)] = i;
   for (int epoch = 0; epoch < config_.epochs; ++epoch) {
     for (Index i = batch - 1; i > 0; --i)
       std::swap(perm_[static_cast<size_t>(i)],
                 perm_[static_cast<size_t>(rng_.below(static_cast<std::uint64_t>(i + 1)))]);
     for (int m = 0; m < config_.minibatches; ++m) {
-      Lap lap;  // the gather counts to the policy update
-      for (Index j = 0; j < mb; ++j) {
-        const Index s = perm_[static_cast<size_t>(m * mb + j)];
-        mb_obs_.col(j) = obs_buf_.col(s);
-        mb_act_.col(j) = act_buf_.col(s);
-        mb_logp_old_.col(j) = logp_buf_.col(s);
-        // Per-block advantages A_k = Ahat - b_k (b = 0 without a baseline).
-        mb_adv_.col(j) = base_buf_.col(s).unaryExpr([&](Scalar b) { return adv_flat_[s] - b; });
-        if (stein) {
-          mb_xi_.col(j) = xi_buf_.col(s);
-          mb_qgrad_.col(j) = qgrad_buf_.col(s);
-        }
-        mb_ret_[j] = ret_flat_[s];
-        mb_val_old_[j] = val_flat_[s];
-      }
-      lap.to(stats.times.policy_update);
-      // The policy's and the value network's gradients share no state, so
-      // the two run side by side on the pool; the global norm clip and the
-      // Adam steps follow once both are in. The work per network is the same
-      // whatever the thread count, so results do not depend on it.
+      current_minibatch_ = m;
       venv_.pool().run(2, minibatch_job_);
-      stats.times.policy_update += mb_seconds_[0];
-      stats.times.value_update += mb_seconds_[1];
-      lap = Lap();
+      Lap lap;
+      estimator::SurrogateStats ss;
+      double vl = 0.0;
+      for (auto& half : halves_) {
+        stats.times.policy_update += half.policy_seconds;
+        stats.times.value_update += half.value_seconds;
+        ss.loss += half.surrogate.loss;
+        ss.approx_kl += half.surrogate.approx_kl;
+        ss.clip_frac += half.surrogate.clip_frac;
+        vl += half.value_loss;
+      }
+      policy_grad_ = halves_[0].policy_grad;
+      policy_grad_ += halves_[1].policy_grad;
+      value_grad_ = halves_[0].value_grad;
+      value_grad_ += halves_[1].value_grad;
       grad_norm += nn::clip_global_norm({&policy_grad_, &value_grad_}, config_.max_grad_norm);
       venv_.pool().run(2, adam_job_);
       lap.to(stats.times.policy_update);
-      const estimator::SurrogateStats& ss = mb_surrogate_;
-      const double vl = mb_value_loss_;
       policy_loss += ss.loss;
       value_loss += vl / static_cast<double>(mb);
       kl += ss.approx_kl;
@@ -437,60 +431,92 @@ void Trainer::update(IterationStats& stats) {
                    ": value parameters are not finite; the last good checkpoint is kept");
 }
 
-void Trainer::policy_minibatch_gradient() {
-  const auto start = std::chrono::steady_clock::now();
+void Trainer::minibatch_half(int h) {
+  using clock = std::chrono::steady_clock;
+  MinibatchHalf& half = halves_[static_cast<size_t>(h)];
+  const auto start = clock::now();
+  const Index cols = half.obs.cols();
+  half.policy_grad.setZero();
+  half.value_grad.setZero();
+  half.surrogate = {};
+  half.value_loss = 0.0;
+  half.policy_seconds = half.value_seconds = 0.0;
+  if (cols == 0) return;  // a minibatch of one sample
+  const Index mb = config_.minibatch_size();
   const bool stein = spec_.baseline == estimator::Baseline::kStein;
-  policy_.log_prob_blocks(mb_obs_, mb_act_, mb_logp_new_, mb_ws_);
+  for (Index j = 0; j < cols; ++j) {
+    const Index s = perm_[static_cast<size_t>(current_minibatch_ * mb + half.begin + j)];
+    half.obs.col(j) = obs_buf_.col(s);
+    half.act.col(j) = act_buf_.col(s);
+    half.logp_old.col(j) = logp_buf_.col(s);
+    // Per-block advantages A_k = Ahat - b_k (b = 0 without a baseline).
+    half.adv.col(j) = base_buf_.col(s).unaryExpr([&](Scalar b) { return adv_flat_[s] - b; });
+    if (stein) {
+      half.xi.col(j) = xi_buf_.col(s);
+      half.qgrad.col(j) = qgrad_buf_.col(s);
+    }
+    half.ret[j] = ret_flat_[s];
+    half.val_old[j] = val_flat_[s];
+  }
+
+  // Policy: the surrogate is a mean over the half; its share of the
+  // minibatch mean is cols / mb.
+  const auto share = static_cast<Scalar>(static_cast<double>(cols) / static_cast<double>(mb));
+  policy_.log_prob_blocks(half.obs, half.act, half.logp_new, half.ws);
   estimator::ControlVariate cv;
   if (stein) {
     // f(theta) = mu_theta(s) + L_theta xi at the current parameters.
-    policy_.factor(factor_);
-    mb_f_ = mb_ws_.mean;
-    mb_f_.noalias() += factor_ * mb_xi_;
-    cv = {.partition = &policy_.partition(), .action_grad = &mb_qgrad_, .reparam_point = &mb_f_};
+    policy_.factor(half.factor);
+    half.f = half.ws.mean;
+    half.f.noalias() += half.factor * half.xi;
+    cv = {.partition = &policy_.partition(), .action_grad = &half.qgrad, .reparam_point = &half.f};
   }
-  mb_surrogate_ = estimator::unified_surrogate(mb_logp_new_, mb_logp_old_, mb_adv_, config_.clip,
-                                               cv, mb_grad_logp_, stein ? &mb_grad_f_ : nullptr);
-  policy_grad_.setZero();
-  policy_.backward(mb_obs_, mb_ws_,
-                   {.log_prob = &mb_grad_logp_,
-                    .reparam = stein ? &mb_grad_f_ : nullptr,
-                    .xi = stein ? &mb_xi_ : nullptr,
-                    .entropy = -static_cast<Scalar>(config_.entropy_coef)},
-                   policy_grad_.data());
-  mb_seconds_[0] = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-}
+  half.surrogate =
+      estimator::unified_surrogate(half.logp_new, half.logp_old, half.adv, config_.clip, cv,
+                                   half.grad_logp, stein ? &half.grad_f : nullptr);
+  half.surrogate.loss *= share;
+  half.surrogate.approx_kl *= share;
+  half.surrogate.clip_frac *= share;
+  half.surrogate.cv_term *= share;
+  half.grad_logp *= share;
+  if (stein) half.grad_f *= share;
+  // The entropy bonus does not depend on the samples: added once, by half 0.
+  policy_.backward(half.obs, half.ws,
+                   {.log_prob = &half.grad_logp,
+                    .reparam = stein ? &half.grad_f : nullptr,
+                    .xi = stein ? &half.xi : nullptr,
+                    .entropy = h == 0 ? -static_cast<Scalar>(config_.entropy_coef) : Scalar(0)},
+                   half.policy_grad.data());
+  const auto policy_done = clock::now();
+  half.policy_seconds = std::chrono::duration<double>(policy_done - start).count();
 
-void Trainer::value_minibatch_gradient() {
-  const auto start = std::chrono::steady_clock::now();
-  const Index mb = mb_obs_.cols();
-  const auto& v = value_net_.forward(value_params_.data(), mb_obs_, mb_value_cache_);
+  // Value network: 0.5 (v - R)^2 averaged over the whole minibatch.
+  const auto& v = value_net_.forward(value_params_.data(), half.obs, half.value_cache);
   double vl = 0.0;
   const auto clip = static_cast<Scalar>(config_.clip);
   const auto scale = static_cast<Scalar>(config_.value_coef / static_cast<double>(mb));
-  for (Index j = 0; j < mb; ++j) {
-    const Scalar diff = v(0, j) - mb_ret_[j];
+  for (Index j = 0; j < cols; ++j) {
+    const Scalar diff = v(0, j) - half.ret[j];
     Scalar grad = diff;  // d/dv of 0.5 (v - R)^2
     Scalar loss = diff * diff;
     if (config_.clip_value) {
       // Value clipping as in the PPO reference code: the larger of the
       // clipped and unclipped errors, around the rollout's value.
-      const Scalar vc = mb_val_old_[j] + std::clamp(v(0, j) - mb_val_old_[j], -clip, clip);
-      const Scalar dc = vc - mb_ret_[j];
+      const Scalar vc = half.val_old[j] + std::clamp(v(0, j) - half.val_old[j], -clip, clip);
+      const Scalar dc = vc - half.ret[j];
       if (dc * dc > loss) {
         loss = dc * dc;
-        const bool inside = std::abs(v(0, j) - mb_val_old_[j]) < clip;
+        const bool inside = std::abs(v(0, j) - half.val_old[j]) < clip;
         grad = inside ? dc : Scalar(0);
       }
     }
     vl += 0.5 * static_cast<double>(loss);
-    mb_grad_v_(0, j) = scale * grad;
+    half.grad_v(0, j) = scale * grad;
   }
-  value_grad_.setZero();
-  value_net_.backward(value_params_.data(), mb_obs_, mb_value_cache_, mb_grad_v_,
-                      value_grad_.data());
-  mb_value_loss_ = vl;
-  mb_seconds_[1] = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  value_net_.backward(value_params_.data(), half.obs, half.value_cache, half.grad_v,
+                      half.value_grad.data());
+  half.value_loss = vl;
+  half.value_seconds = std::chrono::duration<double>(clock::now() - policy_done).count();
 }
 
 IterationStats Trainer::iterate() {
@@ -504,6 +530,7 @@ IterationStats Trainer::iterate() {
   compute_baselines(stats);
   lap.to(stats.times.advantages);
   update(stats);
+  lap.to(stats.times.update);
   update_critic_and_partition(stats);
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();

@@ -4,6 +4,7 @@
 // inference; every buffer is sized once, so neither the step loop nor the
 // minibatch loop allocates.
 
+#include <array>
 #include <atomic>
 #include <filesystem>
 #include <functional>
@@ -30,11 +31,16 @@ namespace posa::algo {
 // Wall-clock seconds of one iteration's phases (for `posa bench` and
 // profiling; they sum to a little less than the iteration).
 struct PhaseTimes {
-  double inference = 0.0;      // policy sampling and value prediction in the rollout
-  double env_step = 0.0;       // VecEnv steps, observation and reward normalisation
-  double advantages = 0.0;     // GAE and the critic's baselines
-  double policy_update = 0.0;  // per minibatch: log-probabilities, surrogate, backward, Adam
-  double value_update = 0.0;   // per minibatch: value forward, backward, Adam
+  double inference = 0.0;   // policy sampling and value prediction in the rollout
+  double env_step = 0.0;    // VecEnv steps, observation and reward normalisation
+  double advantages = 0.0;  // GAE and the critic's baselines
+  double update = 0.0;      // wall-clock time of the epochs of minibatch steps (2 threads)
+  // Thread time within the update, summed over its threads: gather,
+  // log-probabilities, surrogate and backward (policy), forward and
+  // backward (value); the gradient sums, clip and Adam steps count to the
+  // policy.
+  double policy_update = 0.0;
+  double value_update = 0.0;
   double critic_fit = 0.0;
   double partition = 0.0;  // Hessian statistic and partition learner
 };
@@ -94,9 +100,9 @@ class Trainer {
   void resize_block_buffers();
   void normalize_current_obs();
   void check_finite(const char* what, double value) const;
-  // The two halves of a minibatch step, run side by side.
-  void policy_minibatch_gradient();
-  void value_minibatch_gradient();
+  // Gathers half h of the current minibatch and computes its policy and
+  // value gradients.
+  void minibatch_half(int h);
 
   TrainConfig config_;
   env::VecEnv venv_;
@@ -141,15 +147,25 @@ class Trainer {
   nn::Mlp::Cache value_cache_, final_value_cache_;
   Vector adv_flat_, ret_flat_, val_flat_;
   std::vector<Index> perm_;
-  // Minibatch storage.
-  Matrix mb_obs_, mb_act_, mb_logp_old_, mb_logp_new_, mb_adv_, mb_grad_logp_, mb_grad_v_;
-  Matrix mb_xi_, mb_qgrad_, mb_f_, mb_grad_f_, factor_;
-  Vector mb_ret_, mb_val_old_;
+  // A minibatch is cut into two fixed halves, each gathered and
+  // differentiated (policy and value) on its own thread; the halves'
+  // gradients are summed in a fixed order, so the result does not depend
+  // on the thread count.
+  struct MinibatchHalf {
+    Index begin = 0;  // first column within the minibatch
+    Matrix obs, act, logp_old, logp_new, adv, grad_logp, xi, qgrad, f, grad_f, factor, grad_v;
+    Vector ret, val_old;
+    policy::GaussianPolicy::Workspace ws;
+    nn::Mlp::Cache value_cache;
+    Vector policy_grad, value_grad;
+    estimator::SurrogateStats surrogate;  // weighted by the half's share of the minibatch
+    double value_loss = 0.0;              // sum over the half's samples of 0.5 (v - R)^2
+    double policy_seconds = 0.0, value_seconds = 0.0;
+  };
+  std::array<MinibatchHalf, 2> halves_;
+  int current_minibatch_ = 0;
+  double mb_lr_ = 0.0;
   Vector policy_grad_, value_grad_;
-  nn::Mlp::Cache mb_value_cache_;
-  estimator::SurrogateStats mb_surrogate_;
-  double mb_value_loss_ = 0.0, mb_lr_ = 0.0;
-  double mb_seconds_[2] = {0.0, 0.0};  // thread time of each half
   std::function<void(int)> minibatch_job_, adam_job_;
   std::vector<double> episode_returns_;
 };
