@@ -1,6 +1,10 @@
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <chrono>
+#include <mutex>
+#include <set>
+#include <thread>
 
 #include "posa/core/error.hpp"
 #include "posa/core/thread_pool.hpp"
@@ -17,12 +21,38 @@ TEST(ThreadPool, RunsEveryTaskOnceAndRethrows) {
       pool.run(37, [&](int i) { ++hits[static_cast<size_t>(i)]; });
       for (int h : hits) ASSERT_EQ(h, 1);
     }
-    EXPECT_THROW(pool.run(5, [](int i) { if (i == 3) throw Error("task 3 failed"); }), Error);
+    EXPECT_THROW(pool.run(5,
+                          [](int i) {
+                            if (i == 3) throw Error("task 3 failed");
+                          }),
+                 Error);
     std::atomic<int> count{0};
     pool.run(4, [&](int) { ++count; });  // still usable after an exception
     EXPECT_EQ(count.load(), 4);
   }
   EXPECT_THROW(ThreadPool(0), Error);
+}
+
+// Edge sizes for the two-thread front/back claiming, and both threads at
+// work when tasks take long enough to share.
+TEST(ThreadPool, EmptyAndSingleJobsAndBothThreadsWork) {
+  ThreadPool pool(2);
+  int calls = 0;
+  pool.run(0, [&](int) { ++calls; });
+  EXPECT_EQ(calls, 0);
+  pool.run(1, [&](int i) { calls += 1 + i; });
+  EXPECT_EQ(calls, 1);
+  std::mutex mutex;
+  std::set<std::thread::id> ids;
+  std::vector<int> hits(8, 0);
+  pool.run(8, [&](int i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(3));
+    std::lock_guard<std::mutex> lock(mutex);
+    ids.insert(std::this_thread::get_id());
+    ++hits[static_cast<size_t>(i)];
+  });
+  for (int h : hits) EXPECT_EQ(h, 1);
+  EXPECT_EQ(ids.size(), 2u);
 }
 
 // A rollout of `steps` steps with actions from a fixed stream, recorded in full.
@@ -41,12 +71,14 @@ Trace rollout(const std::string& id, int num_envs, int threads, std::uint64_t se
   Matrix actions(venv.act_dim(), num_envs);
   for (int s = 0; s < steps; ++s) {
     for (Index c = 0; c < actions.cols(); ++c)
-      for (Index r = 0; r < actions.rows(); ++r) actions(r, c) = static_cast<Scalar>(rng.uniform(-1, 1));
+      for (Index r = 0; r < actions.rows(); ++r)
+        actions(r, c) = static_cast<Scalar>(rng.uniform(-1, 1));
     venv.step(actions);
     t.obs.insert(t.obs.end(), venv.obs().data(), venv.obs().data() + venv.obs().size());
     t.rewards.insert(t.rewards.end(), venv.rewards().data(), venv.rewards().data() + num_envs);
     for (int i = 0; i < num_envs; ++i) {
-      const int done = venv.terminated()[static_cast<size_t>(i)] * 2 + venv.truncated()[static_cast<size_t>(i)];
+      const int done =
+          venv.terminated()[static_cast<size_t>(i)] * 2 + venv.truncated()[static_cast<size_t>(i)];
       t.dones.push_back(done);
       if (done) {
         auto col = venv.final_obs().col(i);
@@ -62,7 +94,8 @@ TEST(VecEnv, ResultsDoNotDependOnTheThreadCount) {
   const Trace one = rollout("Hopper-v4", 5, 1, 3, 150);
   const Trace two = rollout("Hopper-v4", 5, 2, 3, 150);
   const Trace three = rollout("Hopper-v4", 5, 3, 3, 150);
-  EXPECT_FALSE(one.episode_returns.empty());  // random actions topple the hopper: auto-reset was exercised
+  EXPECT_FALSE(
+      one.episode_returns.empty());  // random actions topple the hopper: auto-reset was exercised
   EXPECT_TRUE(one == two);
   EXPECT_TRUE(one == three);
   EXPECT_FALSE(one == rollout("Hopper-v4", 5, 2, 4, 150));
@@ -82,7 +115,8 @@ TEST(VecEnv, AutoResetKeepsTheFinalObservationAndMatchesSingleEnvironments) {
     singles.push_back(make_env(id));
     seeds.emplace_back(42, static_cast<std::uint64_t>(i));
     singles.back()->reset(seeds.back().next_u64(), obs[static_cast<size_t>(i)]);
-    for (int k = 0; k < 4; ++k) EXPECT_EQ(venv.obs()(k, i), obs[static_cast<size_t>(i)][static_cast<size_t>(k)]);
+    for (int k = 0; k < 4; ++k)
+      EXPECT_EQ(venv.obs()(k, i), obs[static_cast<size_t>(i)][static_cast<size_t>(k)]);
   }
   Matrix actions = Matrix::Constant(4, n, 0.25f);
   std::vector<double> sums(n, 0.0);

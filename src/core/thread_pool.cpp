@@ -46,9 +46,25 @@ bool spin_until(Done done) {
 
 }  // namespace
 
-void ThreadPool::run_share() {
-  for (int i = next_.fetch_add(1, std::memory_order_relaxed); i < tasks_;
-       i = next_.fetch_add(1, std::memory_order_relaxed)) {
+int ThreadPool::claim(int worker) {
+  if (workers_.size() != 1) {
+    const int i = next_.fetch_add(1, std::memory_order_relaxed);
+    return i < tasks_ ? i : -1;
+  }
+  std::uint64_t ends = ends_.load(std::memory_order_relaxed);
+  for (;;) {
+    const auto front = static_cast<std::uint32_t>(ends >> 32);
+    const auto back = static_cast<std::uint32_t>(ends);  // one past the last unclaimed task
+    if (front >= back) return -1;
+    const std::uint64_t next = worker == 0 ? (std::uint64_t{front + 1} << 32) | back
+                                           : (std::uint64_t{front} << 32) | (back - 1);
+    if (ends_.compare_exchange_weak(ends, next, std::memory_order_relaxed))
+      return static_cast<int>(worker == 0 ? front : back - 1);
+  }
+}
+
+void ThreadPool::run_share(int worker) {
+  for (int i = claim(worker); i >= 0; i = claim(worker)) {
     try {
       (*job_)(i);
     } catch (...) {
@@ -58,7 +74,7 @@ void ThreadPool::run_share() {
   }
 }
 
-void ThreadPool::work(int /*worker*/) {
+void ThreadPool::work(int worker) {
   long seen = 0;
   for (;;) {
     const auto started = [&] {
@@ -71,7 +87,7 @@ void ThreadPool::work(int /*worker*/) {
     }
     if (stop_.load(std::memory_order_acquire)) return;
     seen = generation_.load(std::memory_order_acquire);
-    run_share();
+    run_share(worker);
     if (pending_.fetch_sub(1, std::memory_order_acq_rel) == 1) {
       // Under the mutex, so the caller cannot miss the notification between
       // testing pending_ and going to sleep.
@@ -90,6 +106,7 @@ void ThreadPool::run(int n, const std::function<void(int)>& fn) {
   tasks_ = n;
   error_ = nullptr;
   next_.store(0, std::memory_order_relaxed);
+  ends_.store(static_cast<std::uint64_t>(n), std::memory_order_relaxed);  // front 0, back n
   pending_.store(static_cast<int>(workers_.size()), std::memory_order_relaxed);
   {
     // The release publishes the job to spinning workers; the mutex to
@@ -98,7 +115,7 @@ void ThreadPool::run(int n, const std::function<void(int)>& fn) {
     generation_.fetch_add(1, std::memory_order_release);
   }
   start_.notify_all();
-  run_share();
+  run_share(0);
   const auto finished = [&] { return pending_.load(std::memory_order_acquire) == 0; };
   if (!spin_until(finished)) {
     std::unique_lock<std::mutex> lock(mutex_);
