@@ -18,6 +18,8 @@ int main(int argc, char** argv) {
   posa::cli::register_eval(app);
   posa::cli::register_variance(app);
   posa::cli::register_bench(app);
+  posa::cli::register_compare(app);
+  posa::cli::register_plot(app);
   std::vector<std::string> args;
   try {
     args = posa::cli::expand_config_file(argc, argv);

@@ -1,0 +1,324 @@
+// `posa compare --env ID --estimators LIST --seeds LIST --steps N --out DIR`:
+// every (estimator, seed) pair as its own `posa train` process, as many at
+// once as there are cores, into DIR/<estimator>/seed<S>; runs already
+// complete are skipped and interrupted ones resumed, so rerunning an
+// interrupted compare continues it. Then DIR/summary.json, a table on the
+// terminal and DIR/curves.png.
+
+#include <fcntl.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <cerrno>
+#include <cmath>
+#include <csignal>
+#include <cstdio>
+#include <fstream>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <thread>
+
+#include "commands.hpp"
+#include "plot.hpp"
+#include "posa/algo/config.hpp"
+#include "posa/algo/trainer.hpp"
+#include "posa/analysis/runs.hpp"
+#include "posa/core/error.hpp"
+#include "posa/env/registry.hpp"
+#include "posa/io/checkpoint.hpp"
+
+namespace posa::cli {
+namespace {
+
+namespace fs = std::filesystem;
+
+std::atomic<bool> g_stop{false};
+extern "C" void on_compare_signal(int) {
+  g_stop.store(true);
+}
+
+struct CompareOptions {
+  std::string env;
+  std::vector<std::string> env_args;
+  std::vector<std::string> estimators{"ppo", "gadb", "adfb", "asdg"};
+  std::vector<std::uint64_t> seeds{1, 2, 3};
+  long steps = 0;
+  std::string out;
+  int jobs = 0;     // 0: one per core
+  int threads = 1;  // per run
+  std::string train_config;
+};
+
+struct Pair {
+  std::string estimator;
+  std::uint64_t seed;
+  fs::path dir;
+};
+
+enum class RunState { kComplete, kResumable, kFresh };
+
+// Whether the run in p.dir is complete, can be resumed, or must start; an
+// Error if the directory holds a run of something else.
+RunState inspect(const Pair& p, const CompareOptions& opt) {
+  if (!fs::exists(p.dir / "config.json")) return RunState::kFresh;
+  std::ifstream in(p.dir / "config.json");
+  const auto j = nlohmann::json::parse(in, nullptr, false);
+  if (j.is_discarded()) return RunState::kFresh;  // a run that died before its config landed
+  algo::TrainConfig c;
+  try {
+    j.get_to(c);
+  } catch (const std::exception&) {
+    return RunState::kFresh;
+  }
+  POSA_REQUIRE(c.env == opt.env && c.estimator == p.estimator && c.seed == p.seed &&
+                   c.total_steps == opt.steps,
+               p.dir.string() + " holds a run of " + c.env + " / " + c.estimator + " / seed " +
+                   std::to_string(c.seed) + " / " + std::to_string(c.total_steps) +
+                   " steps, not of this compare; use another --out");
+  long rows = 0;
+  if (fs::exists(p.dir / "progress.csv"))
+    rows = static_cast<long>(analysis::read_progress(p.dir).rows());
+  if (rows >= c.num_iterations()) return RunState::kComplete;
+  if (!fs::exists(p.dir / "checkpoint.posa")) return RunState::kFresh;
+  // Resumable only if the log holds every row up to the checkpoint (a log
+  // that lost rows the checkpoint covers cannot be completed: start over).
+  try {
+    const auto trainer =
+        algo::Trainer::from_checkpoint(io::Checkpoint::read(p.dir / "checkpoint.posa"));
+    return trainer->iteration() <= rows ? RunState::kResumable : RunState::kFresh;
+  } catch (const std::exception&) {
+    return RunState::kFresh;
+  }
+}
+
+std::vector<std::string> train_args(const Pair& p, const CompareOptions& opt, RunState state) {
+  if (state == RunState::kResumable) return {"train", "--resume", p.dir.string(), "--quiet"};
+  std::vector<std::string> a{"train",
+                             "--env",
+                             opt.env,
+                             "--estimator",
+                             p.estimator,
+                             "--seed",
+                             std::to_string(p.seed),
+                             "--steps",
+                             std::to_string(opt.steps),
+                             "--threads",
+                             std::to_string(opt.threads),
+                             "--out",
+                             p.dir.string(),
+                             "--overwrite",
+                             "--quiet"};
+  if (!opt.train_config.empty()) {
+    a.emplace_back("--config");
+    a.push_back(opt.train_config);
+  }
+  for (const auto& e : opt.env_args) {
+    a.emplace_back("--env-arg");
+    a.push_back(e);
+  }
+  return a;
+}
+
+// Starts `posa train` with args, its output into log; returns the pid.
+pid_t launch(const std::vector<std::string>& args, const fs::path& log) {
+  fs::create_directories(log.parent_path());
+  const pid_t pid = fork();
+  POSA_REQUIRE(pid >= 0, "cannot start a training process (fork failed)");
+  if (pid == 0) {
+    const int fd = open(log.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
+    if (fd >= 0) {
+      dup2(fd, STDOUT_FILENO);
+      dup2(fd, STDERR_FILENO);
+      close(fd);
+    }
+    std::vector<char*> argv;
+    std::string self = "/proc/self/exe";
+    argv.push_back(self.data());
+    std::vector<std::string> copy = args;
+    for (auto& s : copy) argv.push_back(s.data());
+    argv.push_back(nullptr);
+    execv("/proc/self/exe", argv.data());
+    std::perror("posa compare: exec");
+    _exit(127);
+  }
+  return pid;
+}
+
+nlohmann::ordered_json summarize(const CompareOptions& opt, const std::vector<Pair>& pairs,
+                                 std::vector<std::string>& table) {
+  nlohmann::ordered_json estimators = nlohmann::ordered_json::array();
+  char line[256];
+  std::snprintf(line, sizeof line, "%-8s %5s %30s %30s", "name", "seeds", "final return [95% CI]",
+                "AUC return [95% CI]");
+  table.emplace_back(line);
+  for (const auto& name : opt.estimators) {
+    std::vector<double> finals, aucs;
+    std::vector<std::uint64_t> seeds;
+    for (const auto& p : pairs) {
+      if (p.estimator != name) continue;
+      const analysis::RunSummary s = analysis::summarize_run(analysis::read_progress(p.dir));
+      finals.push_back(s.final_return);
+      aucs.push_back(s.auc_return);
+      seeds.push_back(p.seed);
+    }
+    const analysis::MeanInterval f = analysis::mean_ci95(finals);
+    const analysis::MeanInterval a = analysis::mean_ci95(aucs);
+    estimators.push_back({{"name", name},
+                          {"seeds", seeds},
+                          {"final_mean", f.mean},
+                          {"final_ci95", {f.lo, f.hi}},
+                          {"auc_mean", a.mean},
+                          {"auc_ci95", {a.lo, a.hi}},
+                          {"final_per_seed", finals},
+                          {"auc_per_seed", aucs}});
+    char fbuf[64], abuf[64];
+    std::snprintf(fbuf, sizeof fbuf, "%.1f [%.1f, %.1f]", f.mean, f.lo, f.hi);
+    std::snprintf(abuf, sizeof abuf, "%.1f [%.1f, %.1f]", a.mean, a.lo, a.hi);
+    std::snprintf(line, sizeof line, "%-8s %5zu %30s %30s", name.c_str(), seeds.size(), fbuf, abuf);
+    table.emplace_back(line);
+  }
+  return {{"env", opt.env},
+          {"steps", opt.steps},
+          {"final_definition", "mean episode return over the last 10% of steps"},
+          {"auc_definition", "mean episode return over the whole run"},
+          {"estimators", estimators}};
+}
+
+int run_compare(const CompareOptions& opt) {
+  {
+    env::EnvArgs args;
+    for (const auto& item : opt.env_args) env::parse_env_arg(item, args);
+    env::make_env(opt.env, args);  // a bad id or option fails before anything starts
+  }
+  POSA_REQUIRE(opt.steps > 0, "--steps must be positive");
+  POSA_REQUIRE(!opt.estimators.empty() && !opt.seeds.empty(),
+               "--estimators and --seeds need at least one value each");
+  for (const auto& e : opt.estimators)
+    POSA_REQUIRE(e == "ppo" || e == "gadb" || e == "adfb" || e == "asdg",
+                 "--estimators: unknown estimator '" + e + "' (known: ppo, gadb, adfb, asdg)");
+  if (!opt.train_config.empty())
+    POSA_REQUIRE(fs::exists(opt.train_config),
+                 "--train-config " + opt.train_config + ": no such file");
+  const fs::path out = opt.out;
+  fs::create_directories(out);
+
+  std::vector<Pair> pairs;
+  for (const auto& e : opt.estimators)
+    for (auto s : opt.seeds) pairs.push_back({e, s, out / e / ("seed" + std::to_string(s))});
+  std::vector<std::pair<Pair, RunState>> todo;
+  int complete = 0;
+  for (const auto& p : pairs) {
+    const RunState st = inspect(p, opt);
+    if (st == RunState::kComplete) {
+      ++complete;
+    } else {
+      todo.emplace_back(p, st);
+    }
+  }
+  const int cores = std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+  const int jobs = opt.jobs > 0 ? opt.jobs : std::max(1, cores / opt.threads);
+  std::fprintf(stderr,
+               "posa compare: %s, %zu runs (%d complete, %zu to run), %d at a time, %d thread%s "
+               "each -> %s\n",
+               opt.env.c_str(), pairs.size(), complete, todo.size(), jobs, opt.threads,
+               opt.threads == 1 ? "" : "s", out.c_str());
+
+  // Without SA_RESTART, so that a signal interrupts the wait below.
+  struct sigaction action {};
+  action.sa_handler = on_compare_signal;
+  sigemptyset(&action.sa_mask);
+  sigaction(SIGINT, &action, nullptr);
+  sigaction(SIGTERM, &action, nullptr);
+  std::map<pid_t, Pair> running;
+  std::vector<std::string> failed;
+  std::size_t next = 0;
+  bool forwarded = false;
+  while (next < todo.size() || !running.empty()) {
+    while (!g_stop.load() && next < todo.size() && static_cast<int>(running.size()) < jobs) {
+      const auto& [p, st] = todo[next++];
+      const pid_t pid = launch(train_args(p, opt, st), p.dir / "train.log");
+      running.emplace(pid, p);
+      std::fprintf(stderr, "  started %s seed %llu%s\n", p.estimator.c_str(),
+                   static_cast<unsigned long long>(p.seed),
+                   st == RunState::kResumable ? " (resuming)" : "");
+    }
+    if (g_stop.load() && !forwarded) {
+      // The runs save their checkpoints and stop.
+      for (const auto& [pid, p] : running) kill(pid, SIGINT);
+      forwarded = true;
+    }
+    int status = 0;
+    const pid_t pid = waitpid(-1, &status, 0);
+    if (pid < 0) {
+      if (errno == EINTR) continue;
+      break;
+    }
+    const auto it = running.find(pid);
+    if (it == running.end()) continue;
+    const Pair p = it->second;
+    running.erase(it);
+    const bool ok = WIFEXITED(status) && WEXITSTATUS(status) == 0;
+    if (ok) {
+      std::fprintf(stderr, "  finished %s seed %llu\n", p.estimator.c_str(),
+                   static_cast<unsigned long long>(p.seed));
+    } else if (!g_stop.load()) {
+      failed.push_back(p.estimator + " seed " + std::to_string(p.seed) + " (see " +
+                       (p.dir / "train.log").string() + ")");
+    }
+  }
+  if (g_stop.load()) {
+    std::fprintf(stderr,
+                 "interrupted: the runs saved their checkpoints; run the same command again to "
+                 "continue\n");
+    return 130;
+  }
+  if (!failed.empty()) {
+    std::string list;
+    for (const auto& f : failed) list += (list.empty() ? "" : "; ") + f;
+    throw Error("compare: " + std::to_string(failed.size()) + " run(s) failed: " + list);
+  }
+
+  std::vector<std::string> table;
+  const auto summary = summarize(opt, pairs, table);
+  const std::string text = summary.dump(2) + "\n";
+  io::write_file_atomic(out / "summary.json", {text.begin(), text.end()});
+  std::printf("%s, %ld steps, %zu seeds\n", opt.env.c_str(), opt.steps, opt.seeds.size());
+  for (const auto& l : table) std::printf("%s\n", l.c_str());
+  std::vector<fs::path> runs;
+  for (const auto& p : pairs) runs.push_back(p.dir);
+  plot_runs(runs, out / "curves.png", "episode_return_mean", opt.env);
+  std::printf("wrote %s and %s\n", (out / "summary.json").c_str(), (out / "curves.png").c_str());
+  return 0;
+}
+
+}  // namespace
+
+void register_compare(CLI::App& app) {
+  auto opt = std::make_shared<CompareOptions>();
+  CLI::App* sub = app.add_subcommand(
+      "compare", "Train every (estimator, seed) pair and compare final and AUC returns");
+  sub->add_option("--env", opt->env, "Environment id (see posa envs)")->required();
+  sub->add_option("--env-arg", opt->env_args, "Task option key=value (repeatable)");
+  sub->add_option("--estimators", opt->estimators, "Comma-separated presets")
+      ->delimiter(',')
+      ->capture_default_str();
+  sub->add_option("--seeds", opt->seeds, "Comma-separated seeds")
+      ->delimiter(',')
+      ->capture_default_str();
+  sub->add_option("--steps", opt->steps, "Environment steps per run")
+      ->required()
+      ->check(CLI::PositiveNumber);
+  sub->add_option("--out", opt->out, "Compare directory (runs in OUT/<estimator>/seed<S>)")
+      ->required();
+  sub->add_option("--jobs", opt->jobs, "Runs at a time (default: cores / --threads)")
+      ->check(CLI::NonNegativeNumber);
+  sub->add_option("--threads", opt->threads, "Threads per run")
+      ->check(CLI::Range(1, 256))
+      ->capture_default_str();
+  sub->add_option("--train-config", opt->train_config,
+                  "A posa train --config file applied to every run");
+  add_command(sub, [opt] { return run_compare(*opt); });
+}
+
+}  // namespace posa::cli

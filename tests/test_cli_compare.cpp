@@ -1,0 +1,147 @@
+// posa compare and posa plot through the command line: a small compare on
+// the quadratic task, its summary against the runs' own progress files,
+// resumption, and the errors.
+
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "cli_runner.hpp"
+#include "posa/analysis/runs.hpp"
+
+namespace posa {
+namespace {
+
+namespace fs = std::filesystem;
+using testing::run_cli;
+
+fs::path fresh_dir(const std::string& name) {
+  const fs::path d =
+      fs::temp_directory_path() / ("posa-compare-" + name + "-" + std::to_string(::getpid()));
+  fs::remove_all(d);
+  return d;
+}
+
+bool is_png(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  char magic[8] = {};
+  in.read(magic, 8);
+  return in.good() && std::string(magic, 8) == "\x89PNG\r\n\x1a\n";
+}
+
+std::size_t line_count(const fs::path& p) {
+  std::ifstream in(p);
+  std::size_t n = 0;
+  for (std::string line; std::getline(in, line);) ++n;
+  return n;
+}
+
+const std::string kCompare =
+    "compare --env Quadratic-m4-k2 --estimators ppo,asdg --seeds 3,5 --steps 6144 --out ";
+
+TEST(CliCompare, SummarisesEveryRunAndResumesWithoutRedoingThem) {
+  const fs::path d = fresh_dir("small");
+  const auto r = run_cli(kCompare + d.string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("final return [95% CI]"), std::string::npos) << r.output;
+  EXPECT_TRUE(is_png(d / "curves.png"));
+
+  std::ifstream in(d / "summary.json");
+  const auto j = nlohmann::json::parse(in);
+  EXPECT_EQ(j["env"], "Quadratic-m4-k2");
+  EXPECT_EQ(j["steps"], 6144);
+  ASSERT_EQ(j["estimators"].size(), 2u);
+  for (const auto& e : j["estimators"]) {
+    EXPECT_EQ(e["seeds"], nlohmann::json({3, 5}));
+    std::vector<double> finals;
+    for (int seed : {3, 5}) {
+      const fs::path run = d / e["name"].get<std::string>() / ("seed" + std::to_string(seed));
+      finals.push_back(analysis::summarize_run(analysis::read_progress(run)).final_return);
+      EXPECT_EQ(line_count(run / "progress.csv"), 4u);  // header + 3 iterations of 2048
+    }
+    const analysis::MeanInterval m = analysis::mean_ci95(finals);
+    EXPECT_DOUBLE_EQ(e["final_mean"].get<double>(), m.mean);
+    EXPECT_DOUBLE_EQ(e["final_ci95"][0].get<double>(), m.lo);
+    EXPECT_DOUBLE_EQ(e["final_ci95"][1].get<double>(), m.hi);
+    EXPECT_LE(e["auc_ci95"][0].get<double>(), e["auc_mean"].get<double>());
+    EXPECT_GE(e["auc_ci95"][1].get<double>(), e["auc_mean"].get<double>());
+  }
+
+  // Again: nothing to run, the same summary.
+  const auto again = run_cli(kCompare + d.string());
+  ASSERT_EQ(again.exit_code, 0) << again.output;
+  EXPECT_NE(again.output.find("4 complete, 0 to run"), std::string::npos) << again.output;
+  EXPECT_EQ(again.output.find("started"), std::string::npos) << again.output;
+
+  // A run whose log lost rows its checkpoint covers is run again.
+  const fs::path cut = d / "asdg" / "seed5";
+  fs::remove(cut / "progress.csv");
+  const auto redone = run_cli(kCompare + d.string());
+  ASSERT_EQ(redone.exit_code, 0) << redone.output;
+  EXPECT_NE(redone.output.find("3 complete, 1 to run"), std::string::npos) << redone.output;
+  EXPECT_EQ(redone.output.find("resuming"), std::string::npos) << redone.output;
+  EXPECT_EQ(line_count(cut / "progress.csv"), 4u);
+
+  // The same directory for another compare is refused, naming the run.
+  const auto other = run_cli(
+      "compare --env Quadratic-m4-k2 --estimators ppo --seeds 3 --steps 4096 --out " + d.string());
+  EXPECT_NE(other.exit_code, 0);
+  EXPECT_NE(other.output.find("not of this compare"), std::string::npos) << other.output;
+
+  // posa plot on the compare directory, and on one metric it lacks.
+  const fs::path png = d / "entropy.png";
+  const auto plot = run_cli("plot " + d.string() + " -o " + png.string() + " --metric entropy");
+  ASSERT_EQ(plot.exit_code, 0) << plot.output;
+  EXPECT_TRUE(is_png(png));
+  EXPECT_NE(plot.output.find("4 runs"), std::string::npos) << plot.output;
+  const auto bad_metric = run_cli("plot " + d.string() + " -o " + png.string() + " --metric nope");
+  EXPECT_NE(bad_metric.exit_code, 0);
+  EXPECT_NE(bad_metric.output.find("no column 'nope'"), std::string::npos) << bad_metric.output;
+}
+
+// Ctrl-C stops every run at a checkpoint (exit 130); the same command
+// then resumes them and finishes.
+TEST(CliCompare, InterruptedCompareResumes) {
+  const fs::path d = fresh_dir("interrupt");
+  fs::create_directories(d);
+  const fs::path cfg = d / "small.toml";
+  std::ofstream(cfg) << "envs = 2\nsteps-per-iteration = 512\nminibatches = 8\nepochs = 4\n"
+                        "checkpoint-every = 1\n";
+  const std::string args =
+      "compare --env Hopper-v4 --estimators ppo --seeds 1,2 --steps 16384 "
+      "--train-config " +
+      cfg.string() + " --out " + (d / "cmp").string();
+  const auto cut = run_cli(args, "timeout --preserve-status -s INT 0.7");
+  ASSERT_EQ(cut.exit_code, 130) << cut.output;
+  EXPECT_NE(cut.output.find("run the same command again"), std::string::npos) << cut.output;
+  const auto rest = run_cli(args);
+  ASSERT_EQ(rest.exit_code, 0) << rest.output;
+  EXPECT_NE(rest.output.find("(resuming)"), std::string::npos) << rest.output;
+  for (const char* seed : {"seed1", "seed2"})
+    EXPECT_EQ(line_count(d / "cmp" / "ppo" / seed / "progress.csv"), 33u) << seed;
+}
+
+TEST(CliCompare, BadInputGetsOneClearLine) {
+  const fs::path d = fresh_dir("bad");
+  const std::vector<std::pair<std::string, std::string>> cases = {
+      {"compare --env Nowhere-v0 --steps 100 --out " + d.string(), "Nowhere-v0"},
+      {"compare --env Quadratic-m4-k2 --estimators ppo,reinforce --steps 100 --out " + d.string(),
+       "reinforce"},
+      {"compare --env Quadratic-m4-k2 --steps 100", "--out"},
+      {"compare --env Quadratic-m4-k2 --steps 100 --out " + d.string() +
+           " --train-config /nonexistent.toml",
+       "/nonexistent.toml"},
+      {"plot " + d.string() + "-missing -o x.png", "not a directory"},
+  };
+  for (const auto& [args, needle] : cases) {
+    const auto r = run_cli(args);
+    EXPECT_NE(r.exit_code, 0) << args;
+    EXPECT_NE(r.output.find(needle), std::string::npos) << args << "\n" << r.output;
+  }
+}
+
+}  // namespace
+}  // namespace posa
