@@ -25,6 +25,18 @@ fs::path fresh_dir(const std::string& name) {
   return d;
 }
 
+std::string shell_quote(const std::string& s) {
+  std::string out = "'";
+  for (char c : s) {
+    if (c == '\'') {
+      out += "'\\''";
+    } else {
+      out += c;
+    }
+  }
+  return out + "'";
+}
+
 bool is_png(const fs::path& p) {
   std::ifstream in(p, std::ios::binary);
   char magic[8] = {};
@@ -114,14 +126,68 @@ TEST(CliCompare, InterruptedCompareResumes) {
       "compare --env Hopper-v4 --estimators ppo --seeds 1,2 --steps 16384 "
       "--train-config " +
       cfg.string() + " --out " + (d / "cmp").string();
-  const auto cut = run_cli(args, "timeout --preserve-status -s INT 0.7");
-  ASSERT_EQ(cut.exit_code, 130) << cut.output;
-  EXPECT_NE(cut.output.find("run the same command again"), std::string::npos) << cut.output;
+  // Interrupted once both runs have checkpointed a few iterations (polled,
+  // so that a slow machine does not interrupt them before they start).
+  const fs::path cmp = d / "cmp";
+  const std::string rows1 =
+      "$(cat '" + (cmp / "ppo" / "seed1" / "progress.csv").string() + "' 2>/dev/null | wc -l)";
+  const std::string rows2 =
+      "$(cat '" + (cmp / "ppo" / "seed2" / "progress.csv").string() + "' 2>/dev/null | wc -l)";
+  const std::string script = "'" + std::string(POSA_CLI_PATH) + "' " + args + " > '" +
+                             (d / "cut.txt").string() +
+                             "' 2>&1 & pid=$!; n=0; "
+                             "while { [ " +
+                             rows1 + " -lt 4 ] || [ " + rows2 +
+                             " -lt 4 ]; } && [ $n -lt 1200 ]; do sleep 0.05; n=$((n+1)); done; "
+                             "kill -INT $pid; wait $pid; echo \"exit $?\"; cat '" +
+                             (d / "cut.txt").string() + "'";
+  std::string cut_output;
+  {
+    FILE* pipe = ::popen(("bash -c " + shell_quote(script)).c_str(), "r");
+    ASSERT_NE(pipe, nullptr);
+    char buffer[4096];
+    std::size_t n = 0;
+    while ((n = std::fread(buffer, 1, sizeof buffer, pipe)) > 0) cut_output.append(buffer, n);
+    ::pclose(pipe);
+  }
+  EXPECT_NE(cut_output.find("exit 130"), std::string::npos) << cut_output;
+  EXPECT_NE(cut_output.find("run the same command again"), std::string::npos) << cut_output;
   const auto rest = run_cli(args);
   ASSERT_EQ(rest.exit_code, 0) << rest.output;
   EXPECT_NE(rest.output.find("(resuming)"), std::string::npos) << rest.output;
   for (const char* seed : {"seed1", "seed2"})
     EXPECT_EQ(line_count(d / "cmp" / "ppo" / seed / "progress.csv"), 33u) << seed;
+}
+
+// An arm with its own train settings: its directory, its config and its
+// name in the summary; a run made with other settings is not reused.
+TEST(CliCompare, ArmsCarryTheirOwnTrainSettings) {
+  const fs::path d = fresh_dir("arms");
+  const std::string args =
+      "compare --env Quadratic-m4-k2 --estimators ppo,ppo:epochs=1:clip=0.1 --seeds 2 --steps "
+      "2048 --out " +
+      d.string();
+  const auto r = run_cli(args);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const fs::path arm = d / "ppo_epochs-1_clip-0.1" / "seed2";
+  std::ifstream cfg(arm / "config.json");
+  const auto c = nlohmann::json::parse(cfg);
+  EXPECT_EQ(c["epochs"], 1);
+  EXPECT_DOUBLE_EQ(c["clip"].get<double>(), 0.1);
+  std::ifstream plain_cfg(d / "ppo" / "seed2" / "config.json");
+  EXPECT_EQ(nlohmann::json::parse(plain_cfg)["epochs"], 10);
+  std::ifstream in(d / "summary.json");
+  const auto j = nlohmann::json::parse(in);
+  ASSERT_EQ(j["estimators"].size(), 2u);
+  EXPECT_EQ(j["estimators"][1]["name"], "ppo:epochs=1:clip=0.1");
+  // The same arm name with another value finds a run made differently.
+  fs::rename(arm.parent_path(), d / "ppo_epochs-2_clip-0.1");
+  const auto other = run_cli(
+      "compare --env Quadratic-m4-k2 --estimators ppo:epochs=2:clip=0.1 --seeds 2 --steps 2048 "
+      "--out " +
+      d.string());
+  EXPECT_NE(other.exit_code, 0);
+  EXPECT_NE(other.output.find("not of this compare"), std::string::npos) << other.output;
 }
 
 TEST(CliCompare, BadInputGetsOneClearLine) {
@@ -131,6 +197,12 @@ TEST(CliCompare, BadInputGetsOneClearLine) {
       {"compare --env Quadratic-m4-k2 --estimators ppo,reinforce --steps 100 --out " + d.string(),
        "reinforce"},
       {"compare --env Quadratic-m4-k2 --steps 100", "--out"},
+      {"compare --env Quadratic-m4-k2 --estimators ppo:epochs --steps 100 --out " + d.string(),
+       "not key=value"},
+      {"compare --env Quadratic-m4-k2 --estimators ppo:seed=4 --steps 100 --out " + d.string(),
+       "set by posa compare"},
+      {"compare --env Quadratic-m4-k2 --estimators ppo,ppo --steps 100 --out " + d.string(),
+       "listed twice"},
       {"compare --env Quadratic-m4-k2 --steps 100 --out " + d.string() +
            " --train-config /nonexistent.toml",
        "/nonexistent.toml"},

@@ -9,11 +9,13 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cerrno>
 #include <cmath>
 #include <csignal>
 #include <cstdio>
+#include <cstdlib>
 #include <fstream>
 #include <map>
 #include <nlohmann/json.hpp>
@@ -50,8 +52,68 @@ struct CompareOptions {
   std::string train_config;
 };
 
+// One arm of the comparison: a preset and optional posa train settings,
+// written PRESET[:key=value]... (asdg:subspaces=2:critic-epochs=2).
+struct Arm {
+  std::string label;  // as given
+  std::string preset;
+  std::vector<std::pair<std::string, std::string>> settings;
+  std::string dir_name;  // the label with ':' as '_' and '=' as '-'
+};
+
+Arm parse_arm(const std::string& text) {
+  Arm arm;
+  arm.label = text;
+  std::size_t start = 0;
+  std::vector<std::string> parts;
+  for (std::size_t i = 0; i <= text.size(); ++i)
+    if (i == text.size() || text[i] == ':') {
+      parts.push_back(text.substr(start, i - start));
+      start = i + 1;
+    }
+  arm.preset = parts.front();
+  POSA_REQUIRE(
+      arm.preset == "ppo" || arm.preset == "gadb" || arm.preset == "adfb" || arm.preset == "asdg",
+      "--estimators: unknown estimator '" + arm.preset + "' in '" + text +
+          "' (known: ppo, gadb, adfb, asdg, each optionally followed by :key=value "
+          "settings of posa train)");
+  for (std::size_t i = 1; i < parts.size(); ++i) {
+    const auto eq = parts[i].find('=');
+    POSA_REQUIRE(eq != std::string::npos && eq > 0 && eq + 1 < parts[i].size(),
+                 "--estimators: '" + parts[i] + "' in '" + text + "' is not key=value");
+    const std::string key = parts[i].substr(0, eq);
+    for (const char* reserved : {"env", "estimator", "seed", "steps", "out", "resume", "threads"})
+      POSA_REQUIRE(key != reserved,
+                   "--estimators: '" + key + "' in '" + text + "' is set by posa compare itself");
+    arm.settings.emplace_back(key, parts[i].substr(eq + 1));
+  }
+  for (char c : text) arm.dir_name += c == ':' ? '_' : c == '=' ? '-' : c;
+  POSA_REQUIRE(
+      arm.dir_name.find('/') == std::string::npos && arm.dir_name != "." && arm.dir_name != "..",
+      "--estimators: '" + text + "' cannot name a directory");
+  return arm;
+}
+
+// Whether a config.json value is the setting's value ("2" and 2 alike).
+bool same_setting(const nlohmann::json& v, const std::string& value) {
+  if (v.is_string()) return v.get<std::string>() == value;
+  if (v.is_number()) {
+    char* end = nullptr;
+    const double x = std::strtod(value.c_str(), &end);
+    return end != value.c_str() && *end == '\0' && x == v.get<double>();
+  }
+  if (v.is_boolean()) return (value == "true" || value == "1") == v.get<bool>();
+  if (v.is_array()) {
+    std::string joined;
+    for (const auto& e : v)
+      joined += (joined.empty() ? "" : ",") + (e.is_string() ? e.get<std::string>() : e.dump());
+    return joined == value;
+  }
+  return v.dump() == value;
+}
+
 struct Pair {
-  std::string estimator;
+  Arm arm;
   std::uint64_t seed;
   fs::path dir;
 };
@@ -63,19 +125,33 @@ enum class RunState { kComplete, kResumable, kFresh };
 RunState inspect(const Pair& p, const CompareOptions& opt) {
   if (!fs::exists(p.dir / "config.json")) return RunState::kFresh;
   std::ifstream in(p.dir / "config.json");
+  // config.json is written atomically: one that does not read is not a
+  // posa run of this version, and is not overwritten.
   const auto j = nlohmann::json::parse(in, nullptr, false);
-  if (j.is_discarded()) return RunState::kFresh;  // a run that died before its config landed
   algo::TrainConfig c;
-  try {
-    j.get_to(c);
-  } catch (const std::exception&) {
-    return RunState::kFresh;
+  bool readable = !j.is_discarded();
+  if (readable) {
+    try {
+      j.get_to(c);
+    } catch (const std::exception&) {
+      readable = false;
+    }
   }
-  POSA_REQUIRE(c.env == opt.env && c.estimator == p.estimator && c.seed == p.seed &&
-                   c.total_steps == opt.steps,
+  POSA_REQUIRE(readable,
+               (p.dir / "config.json").string() + " is not a posa run's config; use another --out");
+  std::string differs;
+  for (const auto& [key, value] : p.arm.settings) {
+    std::string json_key = key;
+    for (char& ch : json_key)
+      if (ch == '-') ch = '_';
+    if (j.contains(json_key) && !same_setting(j[json_key], value))
+      differs += "; its " + key + " is " + j[json_key].dump() + ", not " + value;
+  }
+  POSA_REQUIRE(c.env == opt.env && c.estimator == p.arm.preset && c.seed == p.seed &&
+                   c.total_steps == opt.steps && differs.empty(),
                p.dir.string() + " holds a run of " + c.env + " / " + c.estimator + " / seed " +
-                   std::to_string(c.seed) + " / " + std::to_string(c.total_steps) +
-                   " steps, not of this compare; use another --out");
+                   std::to_string(c.seed) + " / " + std::to_string(c.total_steps) + " steps" +
+                   differs + ", not of this compare; use another --out");
   long rows = 0;
   if (fs::exists(p.dir / "progress.csv"))
     rows = static_cast<long>(analysis::read_progress(p.dir).rows());
@@ -98,7 +174,7 @@ std::vector<std::string> train_args(const Pair& p, const CompareOptions& opt, Ru
                              "--env",
                              opt.env,
                              "--estimator",
-                             p.estimator,
+                             p.arm.preset,
                              "--seed",
                              std::to_string(p.seed),
                              "--steps",
@@ -116,6 +192,10 @@ std::vector<std::string> train_args(const Pair& p, const CompareOptions& opt, Ru
   for (const auto& e : opt.env_args) {
     a.emplace_back("--env-arg");
     a.push_back(e);
+  }
+  for (const auto& [key, value] : p.arm.settings) {
+    a.push_back("--" + key);
+    a.push_back(value);
   }
   return a;
 }
@@ -148,15 +228,17 @@ pid_t launch(const std::vector<std::string>& args, const fs::path& log) {
 nlohmann::ordered_json summarize(const CompareOptions& opt, const std::vector<Pair>& pairs,
                                  std::vector<std::string>& table) {
   nlohmann::ordered_json estimators = nlohmann::ordered_json::array();
-  char line[256];
-  std::snprintf(line, sizeof line, "%-8s %5s %30s %30s", "name", "seeds", "final return [95% CI]",
-                "AUC return [95% CI]");
+  int width = 8;
+  for (const auto& name : opt.estimators) width = std::max(width, static_cast<int>(name.size()));
+  char line[512];
+  std::snprintf(line, sizeof line, "%-*s %5s %30s %30s", width, "name", "seeds",
+                "final return [95% CI]", "AUC return [95% CI]");
   table.emplace_back(line);
   for (const auto& name : opt.estimators) {
     std::vector<double> finals, aucs;
     std::vector<std::uint64_t> seeds;
     for (const auto& p : pairs) {
-      if (p.estimator != name) continue;
+      if (p.arm.label != name) continue;
       const analysis::RunSummary s = analysis::summarize_run(analysis::read_progress(p.dir));
       finals.push_back(s.final_return);
       aucs.push_back(s.auc_return);
@@ -175,7 +257,8 @@ nlohmann::ordered_json summarize(const CompareOptions& opt, const std::vector<Pa
     char fbuf[64], abuf[64];
     std::snprintf(fbuf, sizeof fbuf, "%.1f [%.1f, %.1f]", f.mean, f.lo, f.hi);
     std::snprintf(abuf, sizeof abuf, "%.1f [%.1f, %.1f]", a.mean, a.lo, a.hi);
-    std::snprintf(line, sizeof line, "%-8s %5zu %30s %30s", name.c_str(), seeds.size(), fbuf, abuf);
+    std::snprintf(line, sizeof line, "%-*s %5zu %30s %30s", width, name.c_str(), seeds.size(), fbuf,
+                  abuf);
     table.emplace_back(line);
   }
   return {{"env", opt.env},
@@ -194,9 +277,13 @@ int run_compare(const CompareOptions& opt) {
   POSA_REQUIRE(opt.steps > 0, "--steps must be positive");
   POSA_REQUIRE(!opt.estimators.empty() && !opt.seeds.empty(),
                "--estimators and --seeds need at least one value each");
-  for (const auto& e : opt.estimators)
-    POSA_REQUIRE(e == "ppo" || e == "gadb" || e == "adfb" || e == "asdg",
-                 "--estimators: unknown estimator '" + e + "' (known: ppo, gadb, adfb, asdg)");
+  std::vector<Arm> arms;
+  for (const auto& e : opt.estimators) {
+    arms.push_back(parse_arm(e));
+    for (std::size_t i = 0; i + 1 < arms.size(); ++i)
+      POSA_REQUIRE(arms[i].dir_name != arms.back().dir_name,
+                   "--estimators: '" + e + "' is listed twice");
+  }
   if (!opt.train_config.empty())
     POSA_REQUIRE(fs::exists(opt.train_config),
                  "--train-config " + opt.train_config + ": no such file");
@@ -204,8 +291,9 @@ int run_compare(const CompareOptions& opt) {
   fs::create_directories(out);
 
   std::vector<Pair> pairs;
-  for (const auto& e : opt.estimators)
-    for (auto s : opt.seeds) pairs.push_back({e, s, out / e / ("seed" + std::to_string(s))});
+  for (const auto& arm : arms)
+    for (auto s : opt.seeds)
+      pairs.push_back({arm, s, out / arm.dir_name / ("seed" + std::to_string(s))});
   std::vector<std::pair<Pair, RunState>> todo;
   int complete = 0;
   for (const auto& p : pairs) {
@@ -239,7 +327,7 @@ int run_compare(const CompareOptions& opt) {
       const auto& [p, st] = todo[next++];
       const pid_t pid = launch(train_args(p, opt, st), p.dir / "train.log");
       running.emplace(pid, p);
-      std::fprintf(stderr, "  started %s seed %llu%s\n", p.estimator.c_str(),
+      std::fprintf(stderr, "  started %s seed %llu%s\n", p.arm.label.c_str(),
                    static_cast<unsigned long long>(p.seed),
                    st == RunState::kResumable ? " (resuming)" : "");
     }
@@ -260,10 +348,10 @@ int run_compare(const CompareOptions& opt) {
     running.erase(it);
     const bool ok = WIFEXITED(status) && WEXITSTATUS(status) == 0;
     if (ok) {
-      std::fprintf(stderr, "  finished %s seed %llu\n", p.estimator.c_str(),
+      std::fprintf(stderr, "  finished %s seed %llu\n", p.arm.label.c_str(),
                    static_cast<unsigned long long>(p.seed));
     } else if (!g_stop.load()) {
-      failed.push_back(p.estimator + " seed " + std::to_string(p.seed) + " (see " +
+      failed.push_back(p.arm.label + " seed " + std::to_string(p.seed) + " (see " +
                        (p.dir / "train.log").string() + ")");
     }
   }
@@ -286,8 +374,12 @@ int run_compare(const CompareOptions& opt) {
   std::printf("%s, %ld steps, %zu seeds\n", opt.env.c_str(), opt.steps, opt.seeds.size());
   for (const auto& l : table) std::printf("%s\n", l.c_str());
   std::vector<fs::path> runs;
-  for (const auto& p : pairs) runs.push_back(p.dir);
-  plot_runs(runs, out / "curves.png", "episode_return_mean", opt.env);
+  std::vector<std::string> labels;
+  for (const auto& p : pairs) {
+    runs.push_back(p.dir);
+    labels.push_back(p.arm.label);
+  }
+  plot_runs(runs, out / "curves.png", "episode_return_mean", opt.env, labels);
   std::printf("wrote %s and %s\n", (out / "summary.json").c_str(), (out / "curves.png").c_str());
   return 0;
 }
@@ -300,7 +392,9 @@ void register_compare(CLI::App& app) {
       "compare", "Train every (estimator, seed) pair and compare final and AUC returns");
   sub->add_option("--env", opt->env, "Environment id (see posa envs)")->required();
   sub->add_option("--env-arg", opt->env_args, "Task option key=value (repeatable)");
-  sub->add_option("--estimators", opt->estimators, "Comma-separated presets")
+  sub->add_option("--estimators", opt->estimators,
+                  "Comma-separated presets, each optionally with posa train settings: "
+                  "asdg:subspaces=2:critic-epochs=2")
       ->delimiter(',')
       ->capture_default_str();
   sub->add_option("--seeds", opt->seeds, "Comma-separated seeds")
@@ -309,7 +403,8 @@ void register_compare(CLI::App& app) {
   sub->add_option("--steps", opt->steps, "Environment steps per run")
       ->required()
       ->check(CLI::PositiveNumber);
-  sub->add_option("--out", opt->out, "Compare directory (runs in OUT/<estimator>/seed<S>)")
+  sub->add_option("--out", opt->out,
+                  "Compare directory (runs in OUT/<estimator>/seed<S>, ':' as '_' and '=' as '-')")
       ->required();
   sub->add_option("--jobs", opt->jobs, "Runs at a time (default: cores / --threads)")
       ->check(CLI::NonNegativeNumber);

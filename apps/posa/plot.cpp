@@ -109,14 +109,16 @@ std::vector<fs::path> find_runs(const std::vector<fs::path>& dirs) {
 }
 
 void plot_runs(const std::vector<fs::path>& runs, const fs::path& png, const std::string& metric,
-               const std::string& title) {
+               const std::string& title, const std::vector<std::string>& labels) {
   POSA_REQUIRE(!runs.empty(), "nothing to plot");
   POSA_REQUIRE(png.extension() == ".png", png.string() + ": the output must be a .png file");
   // Groups in the order they first appear.
   std::vector<std::string> order;
   std::map<std::string, std::vector<analysis::Progress>> groups;
-  for (const auto& r : runs) {
-    const std::string label = run_label(r);
+  POSA_REQUIRE(labels.empty() || labels.size() == runs.size(), "one label per run");
+  for (std::size_t i = 0; i < runs.size(); ++i) {
+    const fs::path& r = runs[i];
+    const std::string label = labels.empty() ? run_label(r) : labels[i];
     if (!groups.count(label)) order.push_back(label);
     auto p = analysis::read_progress(r);
     (void)p.column(metric);  // an unknown column is an Error naming the columns
@@ -174,7 +176,7 @@ void plot_runs(const std::vector<fs::path>& runs, const fs::path& png, const std
       << " noenhanced\n"
       << "set xlabel 'environment steps'\nset ylabel "
       << quoted(metric == "episode_return_mean" ? "episode return" : metric) << " noenhanced\n"
-      << "set key left top noenhanced\nset grid\nset format x '%.0s%c'\n"
+      << "set key left top noenhanced\nset grid\nset autoscale xfix\nset format x '%.0s%c'\n"
       << plot_cmd << "\n";
   }
   const std::string cmd =

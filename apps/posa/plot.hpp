@@ -14,7 +14,9 @@ std::vector<std::filesystem::path> find_runs(const std::vector<std::filesystem::
 // Draws metric against environment steps for the runs, one colour per
 // label (posa compare's LABEL/seedS directories, else the estimator), the
 // mean over a label's runs and its 95% Student-t band, into png.
+// labels, when given, name each run's group instead.
 void plot_runs(const std::vector<std::filesystem::path>& runs, const std::filesystem::path& png,
-               const std::string& metric, const std::string& title);
+               const std::string& metric, const std::string& title,
+               const std::vector<std::string>& labels = {});
 
 }  // namespace posa::cli
