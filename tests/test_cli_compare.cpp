@@ -25,18 +25,6 @@ fs::path fresh_dir(const std::string& name) {
   return d;
 }
 
-std::string shell_quote(const std::string& s) {
-  std::string out = "'";
-  for (char c : s) {
-    if (c == '\'') {
-      out += "'\\''";
-    } else {
-      out += c;
-    }
-  }
-  return out + "'";
-}
-
 bool is_png(const fs::path& p) {
   std::ifstream in(p, std::ios::binary);
   char magic[8] = {};
@@ -126,32 +114,15 @@ TEST(CliCompare, InterruptedCompareResumes) {
       "compare --env Hopper-v4 --estimators ppo --seeds 1,2 --steps 16384 "
       "--train-config " +
       cfg.string() + " --out " + (d / "cmp").string();
-  // Interrupted once both runs have checkpointed a few iterations (polled,
-  // so that a slow machine does not interrupt them before they start).
+  // Interrupted once both runs have logged (and checkpointed) three
+  // iterations, however slow the machine.
   const fs::path cmp = d / "cmp";
-  const std::string rows1 =
-      "$(cat '" + (cmp / "ppo" / "seed1" / "progress.csv").string() + "' 2>/dev/null | wc -l)";
-  const std::string rows2 =
-      "$(cat '" + (cmp / "ppo" / "seed2" / "progress.csv").string() + "' 2>/dev/null | wc -l)";
-  const std::string script = "'" + std::string(POSA_CLI_PATH) + "' " + args + " > '" +
-                             (d / "cut.txt").string() +
-                             "' 2>&1 & pid=$!; n=0; "
-                             "while { [ " +
-                             rows1 + " -lt 4 ] || [ " + rows2 +
-                             " -lt 4 ]; } && [ $n -lt 1200 ]; do sleep 0.05; n=$((n+1)); done; "
-                             "kill -INT $pid; wait $pid; echo \"exit $?\"; cat '" +
-                             (d / "cut.txt").string() + "'";
-  std::string cut_output;
-  {
-    FILE* pipe = ::popen(("bash -c " + shell_quote(script)).c_str(), "r");
-    ASSERT_NE(pipe, nullptr);
-    char buffer[4096];
-    std::size_t n = 0;
-    while ((n = std::fread(buffer, 1, sizeof buffer, pipe)) > 0) cut_output.append(buffer, n);
-    ::pclose(pipe);
-  }
-  EXPECT_NE(cut_output.find("exit 130"), std::string::npos) << cut_output;
-  EXPECT_NE(cut_output.find("run the same command again"), std::string::npos) << cut_output;
+  const auto cut = testing::run_cli_interrupted(args,
+                                                {(cmp / "ppo" / "seed1" / "progress.csv").string(),
+                                                 (cmp / "ppo" / "seed2" / "progress.csv").string()},
+                                                4);
+  ASSERT_EQ(cut.exit_code, 130) << cut.output;
+  EXPECT_NE(cut.output.find("run the same command again"), std::string::npos) << cut.output;
   const auto rest = run_cli(args);
   ASSERT_EQ(rest.exit_code, 0) << rest.output;
   EXPECT_NE(rest.output.find("(resuming)"), std::string::npos) << rest.output;

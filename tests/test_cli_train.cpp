@@ -126,8 +126,9 @@ TEST(CliTrain, WritesTheRunDirectoryAndResumesToTheSameRows) {
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const auto hopper_rows = read_lines(full / "progress.csv");
   ASSERT_EQ(hopper_rows.size(), 61u);
-  r = run_cli("train " + kHopper + " --steps 30720 --out " + c.string(),
-              "timeout --preserve-status -s INT 0.5");
+  // Interrupted after its fifth iteration's row, however slow the machine.
+  r = testing::run_cli_interrupted("train " + kHopper + " --steps 30720 --out " + c.string(),
+                                   {(c / "progress.csv").string()}, 6);
   ASSERT_EQ(r.exit_code, 130) << "the run was not interrupted (it may have finished first)\n"
                               << r.output;
   EXPECT_NE(r.output.find("interrupted: saved iteration"), std::string::npos) << r.output;
