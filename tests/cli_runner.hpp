@@ -4,8 +4,10 @@
 
 #include <gtest/gtest.h>
 #include <sys/wait.h>
+#include <unistd.h>
 
 #include <cstdio>
+#include <filesystem>
 #include <string>
 #include <vector>
 
@@ -18,6 +20,14 @@ struct CliResult {
 
 // `args` are appended to the binary's path as shell words. `prefix` goes
 // before the binary (e.g. "timeout -s INT 2").
+// An empty scratch directory for one test, unique to this process.
+inline std::filesystem::path fresh_dir(const std::string& name) {
+  const std::filesystem::path d = std::filesystem::temp_directory_path() /
+                                  ("posa-cli-" + name + "-" + std::to_string(::getpid()));
+  std::filesystem::remove_all(d);
+  return d;
+}
+
 // Runs a shell command line, capturing stdout and stderr.
 inline CliResult run_shell(const std::string& command) {
   CliResult run;

@@ -18,12 +18,7 @@ namespace {
 namespace fs = std::filesystem;
 using testing::run_cli;
 
-fs::path fresh_dir(const std::string& name) {
-  const fs::path d =
-      fs::temp_directory_path() / ("posa-compare-" + name + "-" + std::to_string(::getpid()));
-  fs::remove_all(d);
-  return d;
-}
+using testing::fresh_dir;
 
 bool is_png(const fs::path& p) {
   std::ifstream in(p, std::ios::binary);
@@ -43,7 +38,7 @@ const std::string kCompare =
     "compare --env Quadratic-m4-k2 --estimators ppo,asdg --seeds 3,5 --steps 6144 --out ";
 
 TEST(CliCompare, SummarisesEveryRunAndResumesWithoutRedoingThem) {
-  const fs::path d = fresh_dir("small");
+  const fs::path d = fresh_dir("compare-small");
   const auto r = run_cli(kCompare + d.string());
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("final return [95% CI]"), std::string::npos) << r.output;
@@ -105,7 +100,7 @@ TEST(CliCompare, SummarisesEveryRunAndResumesWithoutRedoingThem) {
 // Ctrl-C stops every run at a checkpoint (exit 130); the same command
 // then resumes them and finishes.
 TEST(CliCompare, InterruptedCompareResumes) {
-  const fs::path d = fresh_dir("interrupt");
+  const fs::path d = fresh_dir("compare-interrupt");
   fs::create_directories(d);
   const fs::path cfg = d / "small.toml";
   std::ofstream(cfg) << "envs = 2\nsteps-per-iteration = 512\nminibatches = 8\nepochs = 4\n"
@@ -133,7 +128,7 @@ TEST(CliCompare, InterruptedCompareResumes) {
 // An arm with its own train settings: its directory, its config and its
 // name in the summary; a run made with other settings is not reused.
 TEST(CliCompare, ArmsCarryTheirOwnTrainSettings) {
-  const fs::path d = fresh_dir("arms");
+  const fs::path d = fresh_dir("compare-arms");
   const std::string args =
       "compare --env Quadratic-m4-k2 --estimators ppo,ppo:epochs=1:clip=0.1 --seeds 2 --steps "
       "2048 --out " +
@@ -162,7 +157,7 @@ TEST(CliCompare, ArmsCarryTheirOwnTrainSettings) {
 }
 
 TEST(CliCompare, BadInputGetsOneClearLine) {
-  const fs::path d = fresh_dir("bad");
+  const fs::path d = fresh_dir("compare-bad");
   const std::vector<std::pair<std::string, std::string>> cases = {
       {"compare --env Nowhere-v0 --steps 100 --out " + d.string(), "Nowhere-v0"},
       {"compare --env Quadratic-m4-k2 --estimators ppo,reinforce --steps 100 --out " + d.string(),

@@ -17,12 +17,7 @@ namespace {
 namespace fs = std::filesystem;
 using testing::run_cli;
 
-fs::path fresh_dir(const std::string& name) {
-  const fs::path d =
-      fs::temp_directory_path() / ("posa-cli-" + name + "-" + std::to_string(::getpid()));
-  fs::remove_all(d);
-  return d;
-}
+using testing::fresh_dir;
 
 std::vector<std::string> read_lines(const fs::path& p) {
   std::ifstream in(p);
