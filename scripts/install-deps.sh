@@ -13,6 +13,7 @@ packages=(
   libgtest-dev       # tests
   libbenchmark-dev   # microbenchmarks
   gnuplot-nox        # learning-curve plots (PNG terminal)
+  libopenmpi-dev openmpi-bin # distributed training (mpirun)
 )
 
 missing=()

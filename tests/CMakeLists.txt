@@ -16,3 +16,24 @@ if(NOT POSA_SANITIZE)
   target_link_libraries(posa_alloc_tests PRIVATE posa GTest::gtest GTest::gtest_main posa_warnings)
   gtest_discover_tests(posa_alloc_tests DISCOVERY_TIMEOUT 60)
 endif()
+
+# Distributed training, on one machine with 2 ranks over shared memory and
+# loopback (builds with MPI only; Open MPI's own allocations would be
+# reported by the sanitizer build, which is built without MPI).
+if(POSA_HAVE_MPI AND NOT POSA_SANITIZE)
+  set(POSA_MPIRUN_FLAGS --allow-run-as-root --oversubscribe --mca btl self,vader
+                        --mca btl_vader_single_copy_mechanism none)
+  add_executable(posa_mpi_tests mpi/test_mpi_training.cpp)
+  target_link_libraries(posa_mpi_tests PRIVATE posa GTest::gtest posa_warnings)
+  add_test(NAME mpi.training COMMAND ${MPIEXEC_EXECUTABLE} ${POSA_MPIRUN_FLAGS} -np 2
+                                     $<TARGET_FILE:posa_mpi_tests>)
+  set_tests_properties(mpi.training PROPERTIES TIMEOUT 600 PROCESSORS 2)
+
+  list(JOIN POSA_MPIRUN_FLAGS " " POSA_MPIRUN_FLAGS_TEXT)
+  add_executable(posa_mpi_cli_tests mpi/test_mpi_cli.cpp)
+  target_link_libraries(posa_mpi_cli_tests PRIVATE posa GTest::gtest GTest::gtest_main posa_warnings)
+  target_compile_definitions(posa_mpi_cli_tests PRIVATE POSA_CLI_PATH="$<TARGET_FILE:posa_cli>"
+                             POSA_MPIRUN="${MPIEXEC_EXECUTABLE} ${POSA_MPIRUN_FLAGS_TEXT}")
+  add_dependencies(posa_mpi_cli_tests posa_cli)
+  gtest_discover_tests(posa_mpi_cli_tests DISCOVERY_TIMEOUT 60 PROPERTIES PROCESSORS 2)
+endif()

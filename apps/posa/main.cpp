@@ -6,6 +6,8 @@
 #include <exception>
 
 #include "commands.hpp"
+#include "posa/core/error.hpp"
+#include "posa/dist/communicator.hpp"
 #include "posa/version.hpp"
 
 int main(int argc, char** argv) {
@@ -34,8 +36,19 @@ int main(int argc, char** argv) {
     return app.exit(e);
   }
   try {
+    // Only training is distributed: N copies of another subcommand would
+    // do the same work N times into the same files.
+    if (posa::dist::launched_by_mpi() && app.get_subcommands().front()->get_name() != "train")
+      throw posa::Error("posa " + app.get_subcommands().front()->get_name() +
+                        " does not run under mpirun; only posa train is distributed");
     return posa::cli::run_selected(app);
   } catch (const std::exception& e) {
+    if (posa::dist::distributed()) {
+      // One rank's error must end the whole job: the others would wait in
+      // their next collective forever.
+      std::fprintf(stderr, "posa: error on rank %d: %s\n", posa::dist::world().rank(), e.what());
+      posa::dist::abort_job(1);
+    }
     std::fprintf(stderr, "posa: error: %s\n", e.what());
     return 1;
   }

@@ -13,6 +13,7 @@
 #include "commands.hpp"
 #include "posa/algo/trainer.hpp"
 #include "posa/core/error.hpp"
+#include "posa/dist/communicator.hpp"
 #include "posa/io/checkpoint.hpp"
 #include "posa/io/progress_log.hpp"
 #include "posa/version.hpp"
@@ -93,66 +94,105 @@ void write_config(const fs::path& dir, const algo::TrainConfig& c) {
   io::write_file_atomic(dir / "config.json", {text.begin(), text.end()});
 }
 
+// Under mpirun every rank runs this; rank 0 alone reads and writes the run
+// directory (the checkpoint it resumes from is broadcast to the others, so
+// they need no shared file system), and an error on any rank ends the job
+// (main's dist::abort_job).
 int run_train(TrainOptions& opt) {
+  dist::Communicator& comm = dist::world();
+  const bool writer = comm.rank() == 0;
   std::unique_ptr<algo::Trainer> trainer;
   fs::path dir;
   if (!opt.resume.empty()) {
     dir = opt.resume;
     const fs::path ck = dir / "checkpoint.posa";
-    POSA_REQUIRE(fs::exists(ck), "--resume " + dir.string() + ": no checkpoint.posa there");
-    trainer = algo::Trainer::from_checkpoint(io::Checkpoint::read(ck));
+    std::vector<std::uint8_t> bytes;
+    if (writer) {
+      POSA_REQUIRE(fs::exists(ck), "--resume " + dir.string() + ": no checkpoint.posa there");
+      bytes = io::read_file(ck);
+    }
+    comm.broadcast_bytes(bytes);
+    trainer = algo::Trainer::from_checkpoint(io::Checkpoint::decode(bytes, ck.string()), &comm);
   } else {
-    trainer = std::make_unique<algo::Trainer>(opt.config);
+    trainer = std::make_unique<algo::Trainer>(opt.config, &comm);
     dir = opt.out.empty() ? fs::path("runs") / (opt.config.env + "-" + opt.config.estimator + "-s" +
                                                 std::to_string(opt.config.seed))
                           : fs::path(opt.out);
-    if (opt.overwrite) {
-      for (const char* f : {"checkpoint.posa", "progress.csv", "config.json"}) fs::remove(dir / f);
+    if (writer) {
+      if (opt.overwrite) {
+        for (const char* f : {"checkpoint.posa", "progress.csv", "config.json"})
+          fs::remove(dir / f);
+      }
+      POSA_REQUIRE(!fs::exists(dir / "checkpoint.posa"),
+                   dir.string() + " already holds a run; use --resume " + dir.string() +
+                       ", --overwrite or another --out");
+      fs::create_directories(dir);
     }
-    POSA_REQUIRE(!fs::exists(dir / "checkpoint.posa"),
-                 dir.string() + " already holds a run; use --resume " + dir.string() +
-                     ", --overwrite or another --out");
-    fs::create_directories(dir);
   }
   const algo::TrainConfig& cfg = trainer->config();
-  write_config(dir, cfg);
-  io::ProgressLog log(dir / "progress.csv", columns(),
-                      opt.resume.empty() ? -1 : trainer->iteration());
+  std::unique_ptr<io::ProgressLog> log;
+  if (writer) {
+    write_config(dir, cfg);
+    log = std::make_unique<io::ProgressLog>(dir / "progress.csv", columns(),
+                                            opt.resume.empty() ? -1 : trainer->iteration());
+  }
   const fs::path ck_path = dir / "checkpoint.posa";
-  if (opt.resume.empty()) trainer->checkpoint().write(ck_path);
+  // A collective in a distributed run: every rank calls it, rank 0 writes.
+  const auto save = [&] {
+    const io::Checkpoint ck = trainer->checkpoint();
+    if (writer) ck.write(ck_path);
+  };
+  if (opt.resume.empty()) save();
 
   std::signal(SIGINT, on_sigint);
   std::signal(SIGTERM, on_sigint);
-  const bool tty = isatty(STDERR_FILENO) != 0 && !opt.quiet;
+  const bool quiet = opt.quiet || !writer;
+  const bool tty = isatty(STDERR_FILENO) != 0 && !quiet;
   const long total_iterations = cfg.num_iterations();
-  std::fprintf(stderr, "posa train: %s, %s, seed %llu, %ld steps (%ld iterations of %d) -> %s\n",
-               cfg.env.c_str(), cfg.estimator.c_str(), static_cast<unsigned long long>(cfg.seed),
-               total_iterations * cfg.batch_size(), total_iterations, cfg.batch_size(),
-               dir.c_str());
+  if (!quiet) {
+    std::fprintf(stderr, "posa train: %s, %s, seed %llu, %ld steps (%ld iterations of %ld",
+                 cfg.env.c_str(), cfg.estimator.c_str(), static_cast<unsigned long long>(cfg.seed),
+                 total_iterations * cfg.global_batch_size(), total_iterations,
+                 cfg.global_batch_size());
+    if (cfg.ranks > 1) std::fprintf(stderr, " on %d ranks", cfg.ranks);
+    std::fprintf(stderr, ") -> %s\n", dir.c_str());
+  }
   double recent_return = std::nan("");
-  while (!trainer->done() && !g_interrupted.load()) {
+  double comm_seconds = 0.0, iteration_seconds = 0.0;
+  // Every rank stops at the same iteration when any was interrupted.
+  while (!trainer->done() && !comm.any(g_interrupted.load())) {
     const algo::IterationStats s = trainer->iterate();
-    log.write_row(row(s));
+    comm_seconds += s.times.communication;
+    iteration_seconds += static_cast<double>(cfg.global_batch_size()) / s.sps;
+    if (log) log->write_row(row(s));
     if (!std::isnan(s.episode_return_mean)) recent_return = s.episode_return_mean;
-    if (s.iteration % cfg.checkpoint_every == 0 || trainer->done())
-      trainer->checkpoint().write(ck_path);
+    if (s.iteration % cfg.checkpoint_every == 0 || trainer->done()) save();
     const double eta = s.wall_s / static_cast<double>(s.iteration) *
                        static_cast<double>(total_iterations - s.iteration);
-    if (tty || (!opt.quiet && (s.iteration % 10 == 0 || trainer->done()))) {
+    if (tty || (!quiet && (s.iteration % 10 == 0 || trainer->done()))) {
       std::fprintf(stderr, "%s[%ld/%ld] steps %ld  %.0f steps/s  ETA %.0fs  return %.1f%s",
                    tty ? "\r" : "", s.iteration, total_iterations, s.total_steps, s.sps, eta,
                    recent_return, tty ? "   " : "\n");
     }
   }
   if (tty) std::fprintf(stderr, "\n");
-  if (g_interrupted.load()) {
-    trainer->checkpoint().write(ck_path);
-    std::fprintf(stderr,
-                 "interrupted: saved iteration %ld to %s; continue with posa train --resume %s\n",
-                 trainer->iteration(), ck_path.c_str(), dir.c_str());
+  if (!trainer->done()) {  // interrupted, on this rank or another
+    save();
+    if (writer) {
+      std::fprintf(stderr,
+                   "interrupted: saved iteration %ld to %s; continue with posa train --resume %s\n",
+                   trainer->iteration(), ck_path.c_str(), dir.c_str());
+    }
     return 130;
   }
-  std::fprintf(stderr, "done: %ld steps in %s\n", trainer->total_steps(), dir.c_str());
+  if (!quiet) {
+    std::fprintf(stderr, "done: %ld steps in %s\n", trainer->total_steps(), dir.c_str());
+    if (cfg.ranks > 1 && iteration_seconds > 0) {
+      std::fprintf(stderr, "communication: %.1f%% of the training time (%.2f ms per iteration)\n",
+                   100.0 * comm_seconds / iteration_seconds,
+                   1e3 * comm_seconds / static_cast<double>(total_iterations));
+    }
+  }
   return 0;
 }
 

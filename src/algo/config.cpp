@@ -6,23 +6,26 @@
 
 namespace posa::algo {
 
-#define POSA_CONFIG_FIELDS(X)                                                                 \
-  X(env)                                                                                      \
-  X(env_args)                                                                                 \
-  X(estimator)                                                                                \
-  X(seed) X(total_steps) X(num_envs) X(threads) X(checkpoint_every) X(steps_per_iteration)    \
-      X(epochs) X(minibatches) X(learning_rate) X(anneal_lr) X(gamma) X(gae_lambda) X(clip)   \
-          X(clip_value) X(value_coef) X(entropy_coef) X(max_grad_norm) X(adam_epsilon)        \
-              X(normalize_obs) X(scale_reward) X(obs_clip) X(reward_clip) X(policy_hidden)    \
-                  X(value_hidden) X(activation) X(init_log_std) X(subspaces) X(baseline)      \
-                      X(covariance) X(critic_hidden) X(critic_fm) X(critic_epochs)            \
-                          X(critic_minibatches) X(critic_lr) X(critic_weight_decay)           \
-                              X(critic_replay) X(partition_method) X(partition_auto_rule)     \
-                                  X(partition_tau) X(partition_smoothing) X(partition_warmup) \
-                                      X(partition_patience) X(partition_statistic)
+#define POSA_CONFIG_FIELDS(X)                                                                    \
+  X(env)                                                                                         \
+  X(env_args)                                                                                    \
+  X(estimator)                                                                                   \
+  X(seed)                                                                                        \
+  X(total_steps)                                                                                 \
+  X(num_envs)                                                                                    \
+  X(threads)                                                                                     \
+  X(checkpoint_every) X(ranks) X(steps_per_iteration) X(epochs) X(minibatches) X(learning_rate)  \
+      X(anneal_lr) X(gamma) X(gae_lambda) X(clip) X(clip_value) X(value_coef) X(entropy_coef)    \
+          X(max_grad_norm) X(adam_epsilon) X(normalize_obs) X(scale_reward) X(obs_clip)          \
+              X(reward_clip) X(policy_hidden) X(value_hidden) X(activation) X(init_log_std)      \
+                  X(subspaces) X(baseline) X(covariance) X(critic_hidden) X(critic_fm)           \
+                      X(critic_epochs) X(critic_minibatches) X(critic_lr) X(critic_weight_decay) \
+                          X(critic_replay) X(partition_method) X(partition_auto_rule)            \
+                              X(partition_tau) X(partition_smoothing) X(partition_warmup)        \
+                                  X(partition_patience) X(partition_statistic)
 
 long TrainConfig::num_iterations() const {
-  const long per = batch_size();
+  const long per = global_batch_size();
   return (total_steps + per - 1) / per;
 }
 
@@ -30,9 +33,13 @@ void TrainConfig::validate() const {
   POSA_REQUIRE(total_steps > 0, "--steps must be positive");
   POSA_REQUIRE(num_envs >= 1, "--envs must be at least 1");
   POSA_REQUIRE(threads >= 1, "--threads must be at least 1");
-  POSA_REQUIRE(steps_per_iteration >= num_envs,
-               "--steps-per-iteration (" + std::to_string(steps_per_iteration) +
-                   ") must be at least --envs (" + std::to_string(num_envs) + ")");
+  POSA_REQUIRE(ranks >= 1, "the number of ranks must be at least 1");
+  POSA_REQUIRE(steps_per_iteration >= num_envs * ranks,
+               ranks == 1 ? "--steps-per-iteration (" + std::to_string(steps_per_iteration) +
+                                ") must be at least --envs (" + std::to_string(num_envs) + ")"
+                          : "--steps-per-iteration (" + std::to_string(steps_per_iteration) +
+                                ") must be at least --envs times the ranks (" +
+                                std::to_string(num_envs) + " x " + std::to_string(ranks) + ")");
   POSA_REQUIRE(minibatches >= 1 && minibatches <= batch_size(),
                "--minibatches must lie in 1.." + std::to_string(batch_size()));
   POSA_REQUIRE(epochs >= 1, "--epochs must be at least 1");

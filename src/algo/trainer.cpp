@@ -14,9 +14,21 @@
 namespace posa::algo {
 namespace {
 
-// Random streams of a run (the VecEnv uses streams 0..N-1 of the seed).
+// Random streams of a run (rank r's VecEnv uses streams r N .. r N + N - 1
+// of the seed). Every rank initialises the networks from the same stream;
+// rank r samples actions and minibatches from kTrainStream + 16 r.
 constexpr std::uint64_t kInitStream = 0xF0000001;
 constexpr std::uint64_t kTrainStream = 0xF0000002;
+constexpr std::uint64_t kTrainStreamPerRank = 16;
+
+dist::Communicator* or_single(dist::Communicator* comm) {
+  return comm != nullptr ? comm : &dist::single_process();
+}
+
+TrainConfig with_ranks(TrainConfig c, const dist::Communicator& comm) {
+  c.ranks = comm.size();
+  return c;
+}
 
 env::EnvArgs parse_args(const std::vector<std::string>& items) {
   env::EnvArgs args;
@@ -104,10 +116,13 @@ double explained_variance(const Target& target, const Prediction& prediction) {
 
 }  // namespace
 
-Trainer::Trainer(TrainConfig config)
-    : config_(validated(config)),
-      venv_(env::env_factory(config_.env, parse_args(config_.env_args)), config_.num_envs,
-            config_.threads, config_.seed),
+Trainer::Trainer(TrainConfig config, dist::Communicator* comm)
+    : comm_(or_single(comm)),
+      config_(validated(with_ranks(std::move(config), *comm_))),
+      venv_(
+          env::env_factory(config_.env, parse_args(config_.env_args)), config_.num_envs,
+          config_.threads, config_.seed,
+          static_cast<std::uint64_t>(comm_->rank()) * static_cast<std::uint64_t>(config_.num_envs)),
       spec_(resolve(config_, venv_)),
       policy_(policy_config(config_, venv_.obs_dim(), venv_.act_dim(), spec_.covariance),
               initial_partition(spec_, venv_)),
@@ -118,7 +133,10 @@ Trainer::Trainer(TrainConfig config)
       value_adam_(value_net_.num_params(), {.epsilon = config_.adam_epsilon}),
       obs_norm_(venv_.obs_dim(), config_.obs_clip),
       reward_scaler_(config_.num_envs, config_.gamma, config_.reward_clip),
-      rng_(config_.seed, kTrainStream) {
+      rng_(config_.seed,
+           kTrainStream + kTrainStreamPerRank * static_cast<std::uint64_t>(comm_->rank())),
+      obs_sync_(venv_.obs_dim()),
+      return_sync_(1) {
   Rng init(config_.seed, kInitStream);
   policy_.init(init);
   value_net_.init_orthogonal(value_params_.data(), init, std::sqrt(2.0f), 1.0f);
@@ -141,6 +159,7 @@ Trainer::Trainer(TrainConfig config)
                                           .minibatches = config_.critic_minibatches,
                                           .learning_rate = config_.critic_lr});
     critic_fitter_->use_pool(&venv_.pool());
+    critic_fitter_->use_communicator(comm_);
     // Held across iterations: its buffers keep their size.
     action_value_ = std::make_unique<estimator::CriticActionValue>(
         *critic_, critic_params_, estimator::parse_hessian_statistic(config_.partition_statistic));
@@ -197,6 +216,13 @@ Trainer::Trainer(TrainConfig config)
   policy_grad_.setZero(policy_.num_params());
   value_grad_.setZero(value_net_.num_params());
   episode_returns_.reserve(static_cast<size_t>(batch));
+  if (comm_->size() > 1) {
+    grad_reduce_.setZero(policy_.num_params() + value_net_.num_params());
+    average_hessian_ = [this](MatrixD& h) {
+      comm_->sum(h.data(), h.size());
+      h /= static_cast<double>(comm_->size());
+    };
+  }
   minibatch_job_ = [this](int h) { minibatch_half(h); };
   adam_job_ = [this](int part) {
     if (part == 0) {
@@ -247,6 +273,7 @@ void Trainer::check_finite(const char* what, double value) const {
 void Trainer::normalize_current_obs() {
   if (config_.normalize_obs) {
     obs_norm_.normalize(venv_.obs(), obs_now_, true);
+    if (comm_->size() > 1) obs_sync_.pending().update(venv_.obs());
   } else {
     obs_now_ = venv_.obs().cast<Scalar>();
   }
@@ -293,7 +320,8 @@ void Trainer::collect_rollout(IterationStats& stats) {
       }
     }
     if (config_.scale_reward) {
-      reward_scaler_.scale(venv_.rewards(), dones_, scaled_rewards_);
+      reward_scaler_.scale(venv_.rewards(), dones_, scaled_rewards_, true,
+                           comm_->size() > 1 ? &return_sync_.pending() : nullptr);
       rewards_.col(t) = scaled_rewards_;
     } else {
       rewards_.col(t) = venv_.rewards();
@@ -321,9 +349,14 @@ void Trainer::compute_advantages() {
       ret_flat_[t * n + e] = static_cast<Scalar>(returns_(e, t));
       val_flat_[t * n + e] = static_cast<Scalar>(values_(e, t));
     }
-  // Advantages normalised over the batch (ESTIMATORS.md: mean 0, std 1).
-  const double mean = adv_flat_.cast<double>().mean();
-  const double var = (adv_flat_.cast<double>().array() - mean).square().mean();
+  // Advantages normalised over the batch of all ranks (ESTIMATORS.md: mean
+  // 0, std 1); two passes, as over one batch.
+  double sums[2] = {adv_flat_.cast<double>().sum(), static_cast<double>(adv_flat_.size())};
+  comm_->sum(sums, 2);
+  const double mean = sums[0] / sums[1];
+  double sq = (adv_flat_.cast<double>().array() - mean).square().sum();
+  comm_->sum(&sq, 1);
+  const double var = sq / sums[1];
   adv_flat_ =
       ((adv_flat_.cast<double>().array() - mean) / (std::sqrt(var) + 1e-8)).cast<Scalar>().matrix();
 }
@@ -363,7 +396,7 @@ void Trainer::update_critic_and_partition(IterationStats& stats) {
                    ": critic parameters are not finite; the last good checkpoint is kept");
   lap.to(stats.times.critic_fit);
   if (!learner_) return;
-  action_value_->hessian_statistic(obs_buf_, act_buf_, hessian_);
+  action_value_->hessian_statistic(obs_buf_, act_buf_, hessian_, average_hessian_);
   const Partition& next = learner_->update(hessian_);
   // The next rollout samples under the new partition, so its old
   // log-probabilities are those of the partition it was drawn under.
@@ -403,6 +436,17 @@ void Trainer::update(IterationStats& stats) {
       policy_grad_ += halves_[1].policy_grad;
       value_grad_ = halves_[0].value_grad;
       value_grad_ += halves_[1].value_grad;
+      if (comm_->size() > 1) {
+        // Every rank's minibatch is the same size: the mean of the ranks'
+        // gradients is the gradient of the union of their minibatches.
+        const Index np = policy_grad_.size(), nv = value_grad_.size();
+        grad_reduce_.head(np) = policy_grad_;
+        grad_reduce_.tail(nv) = value_grad_;
+        comm_->sum(grad_reduce_.data(), grad_reduce_.size());
+        const auto inv = static_cast<Scalar>(1.0 / comm_->size());
+        policy_grad_ = grad_reduce_.head(np) * inv;
+        value_grad_ = grad_reduce_.tail(nv) * inv;
+      }
       grad_norm += nn::clip_global_norm({&policy_grad_, &value_grad_}, config_.max_grad_norm);
       venv_.pool().run(2, adam_job_);
       lap.to(stats.times.policy_update);
@@ -519,9 +563,40 @@ void Trainer::minibatch_half(int h) {
   half.value_seconds = std::chrono::duration<double>(clock::now() - policy_done).count();
 }
 
+void Trainer::synchronize(IterationStats& stats, double episode_return_sum) {
+  // The normalisers: every rank's new data merged onto the agreed
+  // statistics; the current observations are then normalised with them.
+  if (config_.normalize_obs) {
+    obs_sync_.synchronize(*comm_, obs_norm_.stats());
+    obs_norm_.normalize(venv_.obs(), obs_now_, false);
+  }
+  if (config_.scale_reward) return_sync_.synchronize(*comm_, reward_scaler_.stats());
+  double v[9] = {episode_return_sum,
+                 static_cast<double>(stats.episodes),
+                 stats.policy_loss,
+                 stats.value_loss,
+                 stats.approx_kl,
+                 stats.clip_frac,
+                 stats.explained_variance,
+                 stats.critic_loss,
+                 stats.critic_explained_variance};
+  comm_->sum(v, 9);
+  const double ranks = comm_->size();
+  stats.episodes = static_cast<long>(v[1]);
+  stats.episode_return_mean = stats.episodes > 0 ? v[0] / v[1] : std::nan("");
+  stats.policy_loss = v[2] / ranks;
+  stats.value_loss = v[3] / ranks;
+  stats.approx_kl = v[4] / ranks;
+  stats.clip_frac = v[5] / ranks;
+  stats.explained_variance = v[6] / ranks;
+  stats.critic_loss = v[7] / ranks;
+  stats.critic_explained_variance = v[8] / ranks;
+}
+
 IterationStats Trainer::iterate() {
   POSA_REQUIRE(!done(), "the run is complete (" + std::to_string(iteration_) + " iterations)");
   const auto start = std::chrono::steady_clock::now();
+  const double comm_start = comm_->seconds();
   IterationStats stats;
   collect_rollout(stats);
   Lap lap;
@@ -532,23 +607,67 @@ IterationStats Trainer::iterate() {
   update(stats);
   lap.to(stats.times.update);
   update_critic_and_partition(stats);
+  if (comm_->size() > 1) {
+    double return_sum = 0.0;
+    for (double r : episode_returns_) return_sum += r;
+    synchronize(stats, return_sum);
+  }
+  stats.times.communication = comm_->seconds() - comm_start;
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   ++iteration_;
-  total_steps_ += config_.batch_size();
+  total_steps_ += config_.global_batch_size();
   wall_s_ += seconds;
   stats.iteration = iteration_;
   stats.total_steps = total_steps_;
   stats.wall_s = wall_s_;
-  stats.sps = static_cast<double>(config_.batch_size()) / seconds;
+  stats.sps = static_cast<double>(config_.global_batch_size()) / seconds;
   // The partition the next rollout samples under.
   stats.subspaces = policy_.partition().num_blocks();
   stats.partition = policy_.partition().to_string();
   return stats;
 }
 
+std::vector<std::uint8_t> Trainer::local_state() const {
+  io::ByteWriter w;
+  w.put<std::uint8_t>(started_ ? 1 : 0);
+  io::put_rng(w, rng_);
+  w.put_matrix(obs_now_);
+  reward_scaler_.save(w);
+  w.put<std::int64_t>(replay_filled_);
+  w.put_matrix(replay_obs_);
+  w.put_matrix(replay_act_);
+  w.put_matrix(replay_adv_);
+  if (started_) venv_.save_state(w);
+  return w.take();
+}
+
+void Trainer::load_local_state(const std::vector<std::uint8_t>& bytes, const std::string& what) {
+  io::ByteReader r(bytes, what);
+  started_ = r.get<std::uint8_t>() != 0;
+  io::get_rng(r, rng_);
+  obs_now_ = r.get_matrix<Scalar>(obs_now_.rows(), obs_now_.cols(), "observations");
+  reward_scaler_.load(r);
+  replay_filled_ = r.get<std::int64_t>();
+  POSA_REQUIRE(replay_filled_ >= 0 && replay_filled_ <= config_.critic_replay,
+               what + ": replay count out of range");
+  replay_obs_ = r.get_matrix<Scalar>(replay_obs_.rows(), replay_obs_.cols(), "replay observations");
+  replay_act_ = r.get_matrix<Scalar>(replay_act_.rows(), replay_act_.cols(), "replay actions");
+  replay_adv_ = r.get_matrix<Scalar>(replay_adv_.rows(), 1, "replay advantages");
+  if (started_) venv_.load_state(r);
+  r.expect_end();
+}
+
 io::Checkpoint Trainer::checkpoint() const {
   io::Checkpoint ck;
+  if (comm_->size() > 1) {
+    // The ranks' own states, in sections rank1, rank2, ... (rank 0's are
+    // the sections of a one-process run).
+    auto all =
+        comm_->gather_bytes(comm_->rank() == 0 ? std::vector<std::uint8_t>{} : local_state());
+    for (size_t r = 1; r < all.size(); ++r) ck.set("rank" + std::to_string(r), std::move(all[r]));
+    if (comm_->rank() != 0) return ck;
+  }
   nlohmann::json cfg = config_;
   cfg["version"] = kVersion;
   const std::string text = cfg.dump();
@@ -601,7 +720,9 @@ io::Checkpoint Trainer::checkpoint() const {
   return ck;
 }
 
-std::unique_ptr<Trainer> Trainer::from_checkpoint(const io::Checkpoint& ck) {
+std::unique_ptr<Trainer> Trainer::from_checkpoint(const io::Checkpoint& ck,
+                                                  dist::Communicator* comm) {
+  comm = or_single(comm);
   const auto& cfg_bytes = ck.get("config");
   TrainConfig config;
   try {
@@ -609,7 +730,15 @@ std::unique_ptr<Trainer> Trainer::from_checkpoint(const io::Checkpoint& ck) {
   } catch (const nlohmann::json::exception& e) {
     throw Error(std::string("checkpoint configuration is not valid JSON: ") + e.what());
   }
-  auto t = std::make_unique<Trainer>(config);
+  POSA_REQUIRE(config.ranks == comm->size(),
+               "the checkpoint is of a run on " + std::to_string(config.ranks) +
+                   (config.ranks == 1 ? " process" : " ranks") + "; resume it with " +
+                   (config.ranks == 1 ? std::string("one process (without mpirun)")
+                                      : "mpirun -np " + std::to_string(config.ranks)) +
+                   ", not " +
+                   (comm->size() == 1 ? std::string("one process")
+                                      : std::to_string(comm->size()) + " ranks"));
+  auto t = std::make_unique<Trainer>(config, comm);
   {
     io::ByteReader r(ck.get("progress"), "checkpoint section 'progress'");
     t->iteration_ = r.get<std::int64_t>();
@@ -662,6 +791,12 @@ std::unique_ptr<Trainer> Trainer::from_checkpoint(const io::Checkpoint& ck) {
     t->venv_.load_state(r);
     r.expect_end();
   }
+  if (comm->rank() > 0) {
+    const std::string name = "rank" + std::to_string(comm->rank());
+    t->load_local_state(ck.get(name), "checkpoint section '" + name + "'");
+  }
+  t->obs_sync_.agree(t->obs_norm_.stats());
+  t->return_sync_.agree(t->reward_scaler_.stats());
   return t;
 }
 

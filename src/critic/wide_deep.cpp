@@ -401,6 +401,12 @@ double CriticFitter::fit(Vector& params, nn::Adam& adam, const Eigen::Ref<const 
         sq += shards_[static_cast<size_t>(s)].sq_sum;
       }
       sum += sq / static_cast<double>(mb_);
+      if (comm_ != nullptr && comm_->size() > 1) {
+        // Every rank's minibatch has mb_ samples: the mean of the ranks'
+        // gradients is the gradient of their union.
+        comm_->sum(grad_.data(), grad_.size());
+        grad_ *= static_cast<Scalar>(1.0 / comm_->size());
+      }
       if (config_.max_grad_norm > 0) nn::clip_global_norm({&grad_}, config_.max_grad_norm);
       adam.step(params, grad_, config_.learning_rate);
     }

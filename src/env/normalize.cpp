@@ -15,7 +15,8 @@ namespace {
 // into (mean, var, count > 0), element by element with the parallel formula
 // of Chan, Golub & LeVeque. Each element of b_* is read before the same
 // element of mean/var is written, so b_* may alias them.
-void combine(VectorD& mean, VectorD& var, double count, const VectorD& b_mean, const VectorD& b_var,
+template <class BMean, class BVar>
+void combine(VectorD& mean, VectorD& var, double count, const BMean& b_mean, const BVar& b_var,
              double b_count) {
   const double tot = count + b_count;
   const double cross = count * b_count / tot;
@@ -79,6 +80,35 @@ void RunningMeanStd::merge(const RunningMeanStd& other) {
     combine(mean_, var_, count_, other.mean_, other.var_, other.count_);
   }
   count_ += other.count_;
+}
+
+void RunningMeanStd::clear() {
+  count_ = 0.0;
+  mean_.setZero();
+  var_.setOnes();
+}
+
+void RunningMeanStd::pack(double* out) const {
+  const Index d = dim();
+  out[0] = count_;
+  Eigen::Map<VectorD>(out + 1, d) = mean_;
+  Eigen::Map<VectorD>(out + 1 + d, d) = var_;
+}
+
+void RunningMeanStd::merge_packed(const double* packed) {
+  const Index d = dim();
+  const double count = packed[0];
+  POSA_REQUIRE(std::isfinite(count) && count >= 0.0,
+               "RunningMeanStd::merge_packed: invalid count " + std::to_string(count));
+  if (count == 0.0) return;
+  const Eigen::Map<const VectorD> mean(packed + 1, d), var(packed + 1 + d, d);
+  if (count_ == 0.0) {
+    mean_ = mean;
+    var_ = var;
+  } else {
+    combine(mean_, var_, count_, mean, var, count);
+  }
+  count_ += count;
 }
 
 void RunningMeanStd::save(io::ByteWriter& out) const {
@@ -148,7 +178,7 @@ RewardScaler::RewardScaler(Index num_envs, double gamma, double clip, double eps
 
 void RewardScaler::scale(const Eigen::Ref<const VectorD>& rewards,
                          const std::vector<std::uint8_t>& dones, Eigen::Ref<VectorD> scaled,
-                         bool update) {
+                         bool update, RunningMeanStd* pending) {
   const Index n = returns_.size();
   POSA_REQUIRE(rewards.size() == n, "RewardScaler: got " + str(rewards.size()) + " rewards for " +
                                         str(n) + " environments");
@@ -159,7 +189,11 @@ void RewardScaler::scale(const Eigen::Ref<const VectorD>& rewards,
                                        str(n) + " environments");
   returns_ = returns_ * gamma_ + rewards;
   // All environments' returns as one batch of n one-dimensional samples.
-  if (update) stats_.update(Eigen::Map<const MatrixD>(returns_.data(), 1, n));
+  if (update) {
+    const Eigen::Map<const MatrixD> batch(returns_.data(), 1, n);
+    stats_.update(batch);
+    if (pending != nullptr) pending->update(batch);
+  }
   const double sd = std::sqrt(stats_.var()[0] + epsilon_);
   for (Index i = 0; i < n; ++i) {
     scaled[i] = std::clamp(rewards[i] / sd, -clip_, clip_);

@@ -5,12 +5,14 @@
 
 namespace posa::env {
 
-VecEnv::VecEnv(const EnvFactory& factory, int num_envs, int num_threads, std::uint64_t seed)
+VecEnv::VecEnv(const EnvFactory& factory, int num_envs, int num_threads, std::uint64_t seed,
+               std::uint64_t first_stream)
     : pool_(num_threads) {
-  POSA_REQUIRE(num_envs >= 1, "the number of environments must be at least 1, got " + std::to_string(num_envs));
+  POSA_REQUIRE(num_envs >= 1,
+               "the number of environments must be at least 1, got " + std::to_string(num_envs));
   for (int i = 0; i < num_envs; ++i) {
     envs_.push_back(factory());
-    rngs_.emplace_back(seed, static_cast<std::uint64_t>(i));
+    rngs_.emplace_back(seed, first_stream + static_cast<std::uint64_t>(i));
   }
   const Index obs_dim = envs_.front()->obs_dim();
   obs_ = MatrixD::Zero(obs_dim, num_envs);
@@ -25,7 +27,8 @@ VecEnv::VecEnv(const EnvFactory& factory, int num_envs, int num_threads, std::ui
   step_job_ = [this](int i) { step_one(i); };
   reset_job_ = [this](int i) {
     const auto n = static_cast<std::size_t>(obs_.rows());
-    envs_[static_cast<size_t>(i)]->reset(rngs_[static_cast<size_t>(i)].next_u64(), {obs_.col(i).data(), n});
+    envs_[static_cast<size_t>(i)]->reset(rngs_[static_cast<size_t>(i)].next_u64(),
+                                         {obs_.col(i).data(), n});
   };
 }
 
@@ -55,9 +58,9 @@ void VecEnv::step_one(int i) {
 
 void VecEnv::step(const Eigen::Ref<const Matrix>& actions) {
   POSA_REQUIRE(actions.rows() == act_dim() && actions.cols() == num_envs(),
-          "VecEnv: actions have shape " + std::to_string(actions.rows()) + "x" +
-              std::to_string(actions.cols()) + ", expected " + std::to_string(act_dim()) + "x" +
-              std::to_string(num_envs()));
+               "VecEnv: actions have shape " + std::to_string(actions.rows()) + "x" +
+                   std::to_string(actions.cols()) + ", expected " + std::to_string(act_dim()) +
+                   "x" + std::to_string(num_envs()));
   actions_ = actions.cast<double>();
   pool_.run(num_envs(), step_job_);
   finished_.clear();
@@ -79,8 +82,8 @@ std::vector<Rng::State> VecEnv::rng_states() const {
 
 void VecEnv::set_rng_states(const std::vector<Rng::State>& states) {
   POSA_REQUIRE(states.size() == rngs_.size(), "VecEnv: " + std::to_string(states.size()) +
-                                             " random states for " + std::to_string(rngs_.size()) +
-                                             " environments");
+                                                  " random states for " +
+                                                  std::to_string(rngs_.size()) + " environments");
   for (size_t i = 0; i < rngs_.size(); ++i) rngs_[i].set_state(states[i]);
 }
 
@@ -95,14 +98,15 @@ void VecEnv::save_state(io::ByteWriter& out) const {
 
 void VecEnv::load_state(io::ByteReader& in) {
   const auto n = in.get<std::int32_t>();
-  POSA_REQUIRE(n == num_envs(), in.what() + ": saved state has " + std::to_string(n) + " environments, expected " +
-                                    std::to_string(num_envs()));
+  POSA_REQUIRE(n == num_envs(), in.what() + ": saved state has " + std::to_string(n) +
+                                    " environments, expected " + std::to_string(num_envs()));
   for (auto& r : rngs_) io::get_rng(in, r);
   for (auto& e : envs_) e->load_state(in);
   obs_ = in.get_matrix<double>(obs_.rows(), obs_.cols(), "observations");
   returns_ = in.get_matrix<double>(returns_.size(), 1, "episode returns");
   const std::vector<int> lengths = in.get_array<int>();
-  POSA_REQUIRE(lengths.size() == lengths_.size(), in.what() + ": episode lengths have the wrong size");
+  POSA_REQUIRE(lengths.size() == lengths_.size(),
+               in.what() + ": episode lengths have the wrong size");
   lengths_ = lengths;
 }
 

@@ -26,6 +26,12 @@ const char* hessian_statistic_name(HessianStatistic s) {
 
 void CriticActionValue::hessian_statistic(const Eigen::Ref<const Matrix>& obs,
                                           const Eigen::Ref<const Matrix>& act, MatrixD& h) {
+  hessian_statistic(obs, act, h, {});
+}
+
+void CriticActionValue::hessian_statistic(const Eigen::Ref<const Matrix>& obs,
+                                          const Eigen::Ref<const Matrix>& act, MatrixD& h,
+                                          const std::function<void(MatrixD&)>& average) {
   critic_.forward(params_.data(), obs, act, cache_);
   const Index m = critic_.act_dim();
   h.setZero(m, m);
@@ -33,13 +39,16 @@ void CriticActionValue::hessian_statistic(const Eigen::Ref<const Matrix>& obs,
   if (statistic_ == HessianStatistic::kMeanOfAbs) {
     critic_.accumulate_abs_interaction(cache_, h);
     h /= n;
+    if (average) average(h);
     return;
   }
   for (Index b = 0; b < obs.cols(); ++b) {
     critic_.interaction(params_.data(), cache_, b, interaction_);
     h += interaction_.cast<double>();
   }
-  h = (h / n).cwiseAbs();
+  h /= n;
+  if (average) average(h);
+  h = h.cwiseAbs();
   h.diagonal().setZero();
 }
 

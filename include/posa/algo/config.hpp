@@ -21,9 +21,12 @@ struct TrainConfig {
   int num_envs = 4;
   int threads = 2;
   int checkpoint_every = 1;  // iterations
+  // Processes of a distributed run (mpirun -np), set by the trainer: the
+  // rollout of an iteration, steps_per_iteration, is shared among them.
+  int ranks = 1;
 
   // PPO
-  int steps_per_iteration = 2048;  // over all environments
+  int steps_per_iteration = 2048;  // over all environments (of all ranks)
   int epochs = 10;
   int minibatches = 32;
   double learning_rate = 3e-4;
@@ -72,8 +75,12 @@ struct TrainConfig {
   int partition_patience = partition::LearnerConfig{}.patience;
   std::string partition_statistic = "abs-of-mean";  // how V(s) V(s)^T is averaged over the batch
 
-  [[nodiscard]] int steps_per_env() const { return steps_per_iteration / num_envs; }
+  [[nodiscard]] int steps_per_env() const { return steps_per_iteration / (num_envs * ranks); }
+  // One rank's rollout, and that of all ranks together (the steps an
+  // iteration adds). A minibatch is 1/minibatches of either: each rank
+  // contributes its share of every minibatch.
   [[nodiscard]] int batch_size() const { return steps_per_env() * num_envs; }
+  [[nodiscard]] long global_batch_size() const { return static_cast<long>(batch_size()) * ranks; }
   [[nodiscard]] int minibatch_size() const { return batch_size() / minibatches; }
   [[nodiscard]] long num_iterations() const;
 

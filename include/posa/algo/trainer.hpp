@@ -12,6 +12,8 @@
 
 #include "posa/algo/config.hpp"
 #include "posa/critic/wide_deep.hpp"
+#include "posa/dist/communicator.hpp"
+#include "posa/dist/stats_sync.hpp"
 #include "posa/env/normalize.hpp"
 #include "posa/env/vec_env.hpp"
 #include "posa/estimator/action_value.hpp"
@@ -43,15 +45,20 @@ struct PhaseTimes {
   double value_update = 0.0;
   double critic_fit = 0.0;
   double partition = 0.0;  // Hessian statistic and partition learner
+  // Time inside collectives with the other ranks of a distributed run,
+  // waiting included (part of the phases above; 0 for one process).
+  double communication = 0.0;
 };
 
 struct IterationStats {
   long iteration = 0;
   long total_steps = 0;
   double wall_s = 0.0;               // training time so far, over all sessions of the run
-  double sps = 0.0;                  // environment steps per second in this iteration
+  double sps = 0.0;                  // environment steps per second in this iteration (all ranks)
   double episode_return_mean = 0.0;  // raw returns of the episodes that ended in this iteration
   long episodes = 0;
+  // In a distributed run, episodes are those of all ranks; the losses, KL,
+  // clip fraction and explained variances are means over the ranks.
   double policy_loss = 0.0, value_loss = 0.0, entropy = 0.0, approx_kl = 0.0, clip_frac = 0.0;
   double explained_variance = 0.0, learning_rate = 0.0, grad_norm = 0.0;
   // The advantage critic (NaN for presets without one): its MSE on the
@@ -63,14 +70,26 @@ struct IterationStats {
   PhaseTimes times;
 };
 
+// In a distributed run every rank constructs a Trainer with the same
+// configuration and the same communicator and calls iterate() and
+// checkpoint() in step (both are collectives). Each rank steps its own
+// environments (streams rank * num_envs onwards) and samples its own
+// actions; every minibatch gradient (policy, value, critic) and the
+// partition's Hessian statistic are averaged over the ranks, and the
+// normalisers' statistics are merged exactly once per iteration, so that
+// all ranks hold identical parameters, normalisers and partitions.
 class Trainer {
  public:
-  explicit Trainer(TrainConfig config);
+  // comm: the ranks of a distributed run (null: this process alone). The
+  // configuration's `ranks` becomes comm's size.
+  explicit Trainer(TrainConfig config, dist::Communicator* comm = nullptr);
   // The pool jobs hold `this`.
   Trainer(const Trainer&) = delete;
   Trainer& operator=(const Trainer&) = delete;
-  // Continues the run saved in `checkpoint`.
-  static std::unique_ptr<Trainer> from_checkpoint(const io::Checkpoint& checkpoint);
+  // Continues the run saved in `checkpoint`, on as many ranks as wrote it
+  // (an Error otherwise); every rank passes the same checkpoint.
+  static std::unique_ptr<Trainer> from_checkpoint(const io::Checkpoint& checkpoint,
+                                                  dist::Communicator* comm = nullptr);
 
   [[nodiscard]] const TrainConfig& config() const { return config_; }
   [[nodiscard]] long iteration() const { return iteration_; }
@@ -81,10 +100,21 @@ class Trainer {
   // parameter becomes non-finite (naming the iteration and the quantity).
   IterationStats iterate();
 
+  // The run's state. In a distributed run a collective whose result is
+  // complete on rank 0 only (every rank's environments, random streams and
+  // critic replay go into rank 0's checkpoint); the other ranks get a
+  // partial one, not to be written.
   [[nodiscard]] io::Checkpoint checkpoint() const;
 
   [[nodiscard]] const policy::GaussianPolicy& policy() const { return policy_; }
   [[nodiscard]] const env::ObsNormalizer& obs_normalizer() const { return obs_norm_; }
+  [[nodiscard]] const env::RewardScaler& reward_scaler() const { return reward_scaler_; }
+  [[nodiscard]] const Vector& value_params() const { return value_params_; }
+  // The advantage critic's parameters (empty for presets without one).
+  [[nodiscard]] const Vector& critic_params() const { return critic_params_; }
+  // The current normalised observations of this rank's environments.
+  [[nodiscard]] const Matrix& current_obs() const { return obs_now_; }
+  [[nodiscard]] dist::Communicator& communicator() const { return *comm_; }
   [[nodiscard]] const estimator::EstimatorSpec& estimator() const { return spec_; }
   // The partition learner (null unless the partition is learned).
   [[nodiscard]] const partition::PartitionLearner* partition_learner() const {
@@ -103,7 +133,13 @@ class Trainer {
   // Gathers half h of the current minibatch and computes its policy and
   // value gradients.
   void minibatch_half(int h);
+  // This rank's part of a checkpoint that differs between ranks.
+  [[nodiscard]] std::vector<std::uint8_t> local_state() const;
+  void load_local_state(const std::vector<std::uint8_t>& bytes, const std::string& what);
+  // Distributed runs: the normalisers' merge and the logged statistics.
+  void synchronize(IterationStats& stats, double episode_return_sum);
 
+  dist::Communicator* comm_;
   TrainConfig config_;
   env::VecEnv venv_;
   estimator::EstimatorSpec spec_;
@@ -167,6 +203,12 @@ class Trainer {
   double mb_lr_ = 0.0;
   Vector policy_grad_, value_grad_;
   std::function<void(int)> minibatch_job_, adam_job_;
+  // Distributed runs only: the normalisers' shared statistics, the buffer
+  // the policy and value gradients are averaged in, and the averaging of
+  // the partition's Hessian statistic (empty for one process).
+  dist::StatsSync obs_sync_, return_sync_;
+  Vector grad_reduce_;
+  std::function<void(MatrixD&)> average_hessian_;
   std::vector<double> episode_returns_;
 };
 

@@ -20,6 +20,7 @@
 #include "posa/core/rng.hpp"
 #include "posa/core/thread_pool.hpp"
 #include "posa/core/types.hpp"
+#include "posa/dist/communicator.hpp"
 #include "posa/nn/adam.hpp"
 #include "posa/nn/mlp.hpp"
 
@@ -131,6 +132,10 @@ class CriticFitter {
   // halves and their gradients summed in the same order, so the result
   // does not depend on the pool or its thread count.
   void use_pool(ThreadPool* pool) { pool_ = pool; }
+  // Averages every minibatch gradient over the ranks of `comm` (null or one
+  // rank: no averaging), so that all ranks take the same Adam steps; each
+  // rank fits on its own data.
+  void use_communicator(dist::Communicator* comm) { comm_ = comm; }
 
   // Fits params on obs (obs_dim x B), act (act_dim x B), target (B), with
   // the minibatch order drawn from rng. Returns the mean squared error over
@@ -159,6 +164,7 @@ class CriticFitter {
   const WideDeepCritic& critic_;
   CriticFitConfig config_;
   ThreadPool* pool_ = nullptr;
+  dist::Communicator* comm_ = nullptr;
   std::array<Shard, kShards> shards_;
   std::function<void(int)> shard_job_;
   // The fit in progress, read by run_shard.

@@ -32,6 +32,14 @@ class RunningMeanStd {
   void update(const Eigen::Ref<const MatrixD>& batch);
   // Adds another accumulator's data (same dim, else an Error).
   void merge(const RunningMeanStd& other);
+  // Forgets all data (count 0, mean 0, var 1).
+  void clear();
+
+  // The statistics as 1 + 2 dim() numbers (count, mean, var), the form in
+  // which workers exchange them, and merge() of such a packed accumulator.
+  [[nodiscard]] Index packed_size() const { return 1 + 2 * dim(); }
+  void pack(double* out) const;
+  void merge_packed(const double* packed);
 
   [[nodiscard]] Index dim() const { return mean_.size(); }
   [[nodiscard]] double count() const { return count_; }
@@ -79,9 +87,12 @@ class RewardScaler {
   RewardScaler(Index num_envs = 0, double gamma = 0.99, double clip = 10.0, double epsilon = 1e-8);
 
   // rewards and dones are per environment; writes the scaled rewards.
+  // With `update`, the returns also go into `pending` when it is given (the
+  // data a worker has not yet shared with the others).
   void scale(const Eigen::Ref<const VectorD>& rewards, const std::vector<std::uint8_t>& dones,
-             Eigen::Ref<VectorD> scaled, bool update = true);
+             Eigen::Ref<VectorD> scaled, bool update = true, RunningMeanStd* pending = nullptr);
 
+  [[nodiscard]] RunningMeanStd& stats() { return stats_; }
   [[nodiscard]] const RunningMeanStd& stats() const { return stats_; }
   [[nodiscard]] const VectorD& returns() const { return returns_; }
   void save(io::ByteWriter& out) const;

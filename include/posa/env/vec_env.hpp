@@ -26,7 +26,10 @@ struct FinishedEpisode {
 
 class VecEnv {
  public:
-  VecEnv(const EnvFactory& factory, int num_envs, int num_threads, std::uint64_t seed);
+  // Environment i draws from stream first_stream + i of the seed (workers
+  // of one distributed run use disjoint streams).
+  VecEnv(const EnvFactory& factory, int num_envs, int num_threads, std::uint64_t seed,
+         std::uint64_t first_stream = 0);
 
   [[nodiscard]] int num_envs() const { return static_cast<int>(envs_.size()); }
   [[nodiscard]] int num_threads() const { return pool_.num_threads(); }

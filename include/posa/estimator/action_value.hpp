@@ -5,6 +5,7 @@
 // (oracle) and deliberately wrong critics, which is how the estimators'
 // unbiasedness under any critic is shown.
 
+#include <functional>
 #include <string>
 
 #include "posa/core/types.hpp"
@@ -58,6 +59,11 @@ class CriticActionValue final : public ActionValue {
                        Matrix& grad) override;
   void hessian_statistic(const Eigen::Ref<const Matrix>& obs, const Eigen::Ref<const Matrix>& act,
                          MatrixD& h) override;
+  // The same statistic over the batches of all workers: `average` replaces
+  // this worker's batch mean (of V V^T or of |V V^T|) by the mean over the
+  // workers before the absolute value is taken.
+  void hessian_statistic(const Eigen::Ref<const Matrix>& obs, const Eigen::Ref<const Matrix>& act,
+                         MatrixD& h, const std::function<void(MatrixD&)>& average);
 
  private:
   const critic::WideDeepCritic& critic_;
