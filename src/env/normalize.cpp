@@ -28,6 +28,19 @@ void combine(VectorD& mean, VectorD& var, double count, const BMean& b_mean, con
   }
 }
 
+// Adds statistics of b_count > 0 samples to (mean, var, count >= 0).
+template <class BMean, class BVar>
+void absorb(VectorD& mean, VectorD& var, double& count, const BMean& b_mean, const BVar& b_var,
+            double b_count) {
+  if (count == 0.0) {
+    mean = b_mean;
+    var = b_var;
+  } else {
+    combine(mean, var, count, b_mean, b_var, b_count);
+  }
+  count += b_count;
+}
+
 std::string str(Index n) {
   return std::to_string(n);
 }
@@ -59,27 +72,13 @@ void RunningMeanStd::update(const Eigen::Ref<const MatrixD>& batch) {
   for (Index j = 0; j < n; ++j) batch_var_.array() += (batch.col(j) - batch_mean_).array().square();
   batch_var_ /= static_cast<double>(n);
 
-  const auto nb = static_cast<double>(n);
-  if (count_ == 0.0) {
-    mean_ = batch_mean_;
-    var_ = batch_var_;
-  } else {
-    combine(mean_, var_, count_, batch_mean_, batch_var_, nb);
-  }
-  count_ += nb;
+  absorb(mean_, var_, count_, batch_mean_, batch_var_, static_cast<double>(n));
 }
 
 void RunningMeanStd::merge(const RunningMeanStd& other) {
   POSA_REQUIRE(other.dim() == dim(), "RunningMeanStd::merge: the other accumulator has dimension " +
                                          str(other.dim()) + ", expected " + str(dim()));
-  if (other.count_ == 0.0) return;
-  if (count_ == 0.0) {
-    mean_ = other.mean_;
-    var_ = other.var_;
-  } else {
-    combine(mean_, var_, count_, other.mean_, other.var_, other.count_);
-  }
-  count_ += other.count_;
+  if (other.count_ > 0.0) absorb(mean_, var_, count_, other.mean_, other.var_, other.count_);
 }
 
 void RunningMeanStd::clear() {
@@ -102,13 +101,7 @@ void RunningMeanStd::merge_packed(const double* packed) {
                "RunningMeanStd::merge_packed: invalid count " + std::to_string(count));
   if (count == 0.0) return;
   const Eigen::Map<const VectorD> mean(packed + 1, d), var(packed + 1 + d, d);
-  if (count_ == 0.0) {
-    mean_ = mean;
-    var_ = var;
-  } else {
-    combine(mean_, var_, count_, mean, var, count);
-  }
-  count_ += count;
+  absorb(mean_, var_, count_, mean, var, count);
 }
 
 void RunningMeanStd::save(io::ByteWriter& out) const {
