@@ -47,9 +47,12 @@ std::vector<std::string> rows_without_timings(const std::filesystem::path& csv) 
   return out;
 }
 
+// 60 iterations: long enough that a signal sent once a few rows are
+// logged arrives well before the run ends, however fast the machine.
 const std::string kRun =
-    " train --env Quadratic-m6-k2 --estimator asdg --steps 12288 --steps-per-iteration 1024 "
+    " train --env Quadratic-m6-k2 --estimator asdg --steps 61440 --steps-per-iteration 1024 "
     "--envs 2 --threads 1 --partition-warmup 1 --quiet --out ";
+constexpr size_t kRows = 61;  // header and 60 iterations
 
 TEST(MpiCli, TrainsOnTwoRanksAndCountsTheStepsOfBoth) {
   const auto dir = fresh_dir("mpi-train");
@@ -57,8 +60,8 @@ TEST(MpiCli, TrainsOnTwoRanksAndCountsTheStepsOfBoth) {
   ASSERT_EQ(run.exit_code, 0) << run.output;
   EXPECT_NE(slurp(dir / "config.json").find("\"ranks\": 2"), std::string::npos);
   const auto rows = rows_without_timings(dir / "progress.csv");
-  ASSERT_EQ(rows.size(), 13u);  // header and 12 iterations of 1024 steps over both ranks
-  EXPECT_EQ(rows.back().rfind("12|12288|", 0), 0u) << rows.back();
+  ASSERT_EQ(rows.size(), kRows);  // iterations of 1024 steps over both ranks
+  EXPECT_EQ(rows.back().rfind("60|61440|", 0), 0u) << rows.back();
 
   // Its checkpoint resumes only on as many ranks.
   const auto one = testing::run_cli("train --resume " + shell_quote(dir.string()));
@@ -80,6 +83,7 @@ TEST(MpiCli, InterruptedRunResumesToTheSameRun) {
                              " 2>/dev/null | wc -l) -lt 5 ] && [ $n -lt 1200 ]; do sleep 0.05; "
                              "n=$((n+1)); done; kill -INT $pid; wait $pid";
   const auto interrupted = run_shell("bash -c " + shell_quote(script));
+  ASSERT_LT(rows_without_timings(csv).size(), kRows) << "the run ended first";
   EXPECT_NE(interrupted.exit_code, 0);
   ASSERT_NE(interrupted.output.find("interrupted: saved iteration"), std::string::npos)
       << interrupted.output;
@@ -105,6 +109,7 @@ TEST(MpiCli, ARankThatDiesEndsTheJobAndLeavesAGoodCheckpoint) {
       "child=$(awk -v p=$pid '$4 == p {print $1}' /proc/[0-9]*/stat 2>/dev/null | tail -1); "
       "kill -KILL $child; wait $pid";
   const auto killed = run_shell("bash -c " + shell_quote(script));
+  ASSERT_LT(rows_without_timings(dir / "progress.csv").size(), kRows) << "the run ended first";
   EXPECT_NE(killed.exit_code, 0);
   EXPECT_NE(killed.output.find("exited on signal 9"), std::string::npos) << killed.output;
   // The checkpoint left behind is whole, and the run continues from it.
@@ -113,7 +118,7 @@ TEST(MpiCli, ARankThatDiesEndsTheJobAndLeavesAGoodCheckpoint) {
       run_shell(mpirun(2) + " train --quiet --resume " + shell_quote(dir.string()));
   EXPECT_EQ(resumed.exit_code, 0) << resumed.output;
   const auto rows = rows_without_timings(dir / "progress.csv");
-  EXPECT_EQ(rows.size(), 13u);
+  EXPECT_EQ(rows.size(), kRows);
   std::filesystem::remove_all(dir);
 }
 
