@@ -1,9 +1,9 @@
 #include <gtest/gtest.h>
 
-#include <cctype>
 #include <cmath>
 #include <string>
 
+#include "param_names.hpp"
 #include "posa/algo/trainer.hpp"
 #include "posa/core/error.hpp"
 #include "posa/env/quadratic.hpp"
@@ -93,11 +93,7 @@ INSTANTIATE_TEST_SUITE_P(Trainer, ResumeTest,
                                            ResumeCase{"Hopper-v4", "gadb", ""},
                                            ResumeCase{"Hopper-v4", "adfb", ""}),
                          [](const auto& info) {
-                           std::string name =
-                               std::string(info.param.env) + "_" + info.param.estimator;
-                           for (char& ch : name)
-                             if (!std::isalnum(static_cast<unsigned char>(ch))) ch = '_';
-                           return name;
+                           return testing::env_estimator_name(info.param.env, info.param.estimator);
                          });
 
 TEST(Trainer, PresetsSetUpTheirPartitionBaselineAndCovariance) {

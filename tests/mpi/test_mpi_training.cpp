@@ -8,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include "../param_names.hpp"
 #include "posa/algo/trainer.hpp"
 #include "posa/core/error.hpp"
 #include "posa/core/rng.hpp"
@@ -226,11 +227,7 @@ INSTANTIATE_TEST_SUITE_P(Mpi, RanksStayIdentical,
                                            Case{"Hopper-v4", "ppo"},
                                            Case{"Quadratic-m6-k2:horizon=50", "adfb"}),
                          [](const auto& info) {
-                           std::string name =
-                               std::string(info.param.env) + "_" + info.param.estimator;
-                           for (char& ch : name)
-                             if (!std::isalnum(static_cast<unsigned char>(ch))) ch = '_';
-                           return name;
+                           return testing::env_estimator_name(info.param.env, info.param.estimator);
                          });
 
 TEST(Mpi, ResumedRunMatchesAnUninterruptedOne) {
