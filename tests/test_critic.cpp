@@ -874,6 +874,89 @@ TEST(CriticFitter, StepsAlongTheGradientOfTheMeanSquaredError) {
   }
 }
 
+// Early stopping's contract, against plain fits of 1, 2, ... epochs from the
+// same start (the same shuffles): it keeps the parameters after e epochs,
+// where e + 1 is the first epoch whose held-out MSE is not below the best
+// so far, reports that held-out MSE, and draws the same minibatch orders.
+// Pure-noise targets on 48 samples: the fit first learns the targets' mean
+// and then memorises, so the held-out error turns within a few epochs.
+TEST(CriticFitter, EarlyStoppingKeepsTheEpochBeforeTheHeldOutErrorRises) {
+  const WideDeepCritic critic(fit_config(2, 3));
+  Rng data_rng(50);
+  Vector p0(critic.num_params());
+  critic.init(p0.data(), data_rng);
+  FitData train = noise_data(2, 3, 48, data_rng);
+  FitData held = noise_data(2, 3, 48, data_rng);
+  train.target.array() += 0.7f;  // a mean to learn first
+  held.target.array() += 0.7f;
+  const CriticFitConfig config{.epochs = 60, .minibatches = 4, .learning_rate = 1e-2};
+  auto plain = [&](int epochs) {
+    Vector p = p0;
+    nn::Adam adam(critic.num_params());
+    CriticFitter fitter(critic, {.epochs = epochs,
+                                 .minibatches = config.minibatches,
+                                 .learning_rate = config.learning_rate});
+    Rng rng(51);
+    fitter.fit(p, adam, train.obs, train.act, train.target, rng);
+    return std::pair{p, fitter.mse(p, held.obs, held.act, held.target)};
+  };
+  CriticFitter reference(critic, config);
+  std::vector<double> held_mse{reference.mse(p0, held.obs, held.act, held.target)};
+  int expected = -1;
+  for (int e = 1; e <= config.epochs && expected < 0; ++e) {
+    held_mse.push_back(plain(e).second);
+    if (!(held_mse[static_cast<size_t>(e)] <
+          *std::min_element(held_mse.begin(), held_mse.end() - 1)))
+      expected = e - 1;
+  }
+  ASSERT_GT(expected, 0) << "the data should first be learnable";
+  ASSERT_LT(expected, config.epochs - 1) << "and then memorised";
+
+  Vector p = p0;
+  nn::Adam adam(critic.num_params());
+  CriticFitter fitter(critic, config);
+  Rng rng(51);
+  const CriticFitResult r = fitter.fit_early_stopping(p, adam, train.obs, train.act, train.target,
+                                                      held.obs, held.act, held.target, rng);
+  EXPECT_EQ(r.epochs, expected);
+  EXPECT_EQ(p, plain(expected).first);
+  EXPECT_NEAR(r.holdout_mse, held_mse[static_cast<size_t>(expected)], 1e-6 * r.holdout_mse);
+  EXPECT_LT(r.holdout_mse, held_mse[0]);
+  EXPECT_TRUE(std::isfinite(r.loss));
+  // Run one epoch past the kept ones, then reset: Adam took those steps.
+  EXPECT_EQ(adam.steps(), static_cast<long>(expected + 1) * config.minibatches);
+}
+
+// When no epoch helps on the held-out set, the parameters stay where they
+// started and the reported training loss is theirs.
+TEST(CriticFitter, EarlyStoppingCanKeepNoEpoch) {
+  const WideDeepCritic critic(fit_config(2, 3));
+  Rng rng(52);
+  Vector p(critic.num_params());
+  critic.init(p.data(), rng);
+  const FitData train = noise_data(2, 3, 32, rng);
+  FitData held = noise_data(2, 3, 32, rng);
+  held.target = -train.target;  // what the fit learns makes the held-out error worse
+  held.obs = train.obs;
+  held.act = train.act;
+  const Vector p0 = p;
+  nn::Adam adam(critic.num_params());
+  CriticFitter fitter(critic, {.epochs = 5, .minibatches = 2, .learning_rate = 1e-2});
+  const CriticFitResult r = fitter.fit_early_stopping(p, adam, train.obs, train.act, train.target,
+                                                      held.obs, held.act, held.target, rng);
+  EXPECT_EQ(r.epochs, 0);
+  EXPECT_EQ(p, p0);
+  EXPECT_NEAR(r.loss, fitter.mse(p0, train.obs, train.act, train.target), 1e-6 * r.loss);
+  EXPECT_NEAR(r.holdout_mse, fitter.mse(p0, held.obs, held.act, held.target), 1e-6 * r.holdout_mse);
+  Matrix empty(2, 0);
+  expect_error(
+      [&] {
+        fitter.fit_early_stopping(p, adam, train.obs, train.act, train.target, empty, Matrix(3, 0),
+                                  Vector(0), rng);
+      },
+      {"held-out set is empty"});
+}
+
 // The partition learner relies on V V^T finding the action pairs that
 // interact. Target: q(s, a) = a0 a3 - 0.8 a1 a4 + 1.2 a2 a5 + (C s)^T a + s0/2
 // plus N(0, 0.3^2) noise, whose Hessian in a has exactly three off-diagonal

@@ -1,7 +1,9 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <nlohmann/json.hpp>
 #include <string>
+#include <vector>
 
 #include "param_names.hpp"
 #include "posa/algo/trainer.hpp"
@@ -179,6 +181,40 @@ TEST(Trainer, BadSettingsAreRejected) {
   c = small_config("Hopper-v4", 2);
   c.gamma = 1.5;
   EXPECT_THROW(Trainer{c}, Error);
+}
+
+// The critic's fit stops on its held-out samples: never more epochs than
+// --critic-epochs; with no held-out share it runs them all. A configuration
+// written before the setting existed (no key) means no held-out share.
+TEST(Trainer, CriticFitStopsEarlyOnItsHeldOutSamples) {
+  TrainConfig c = small_config("Quadratic-m6-k2:horizon=50", 6);
+  c.estimator = "asdg";
+  c.critic_epochs = 4;
+  EXPECT_EQ(c.critic_holdout_size(), 26);  // 10% of 256
+  Trainer early(c);
+  std::vector<int> epochs;
+  while (!early.done()) epochs.push_back(early.iterate().critic_epochs);
+  for (int e : epochs) {
+    EXPECT_GE(e, 0);
+    EXPECT_LE(e, 4);
+  }
+  c.critic_holdout = 0.0;
+  Trainer all(c);
+  while (!all.done()) EXPECT_EQ(all.iterate().critic_epochs, 4);
+
+  nlohmann::json j = c;
+  j.erase("critic_holdout");
+  TrainConfig old = small_config("Hopper-v4", 1);
+  from_json(j, old);
+  EXPECT_EQ(old.critic_holdout, 0.0);
+  j["critic_holdout"] = 0.25;
+  from_json(j, old);
+  EXPECT_EQ(old.critic_holdout, 0.25);
+
+  for (double bad : {0.6, -0.1, 0.001}) {
+    c.critic_holdout = bad;
+    EXPECT_THROW(Trainer{c}, Error) << bad;
+  }
 }
 
 // Without --gamma the run takes the task's discount: 0 for the quadratic

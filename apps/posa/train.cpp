@@ -59,6 +59,7 @@ const std::vector<std::string>& columns() {
                                           "entropy",
                                           "explained_variance",
                                           "critic_explained_variance",
+                                          "critic_epochs",
                                           "learning_rate",
                                           "grad_norm",
                                           "subspaces",
@@ -81,6 +82,7 @@ std::vector<std::string> row(const algo::IterationStats& s) {
           fmt(s.entropy),
           fmt(s.explained_variance),
           fmt(s.critic_explained_variance),
+          s.critic_epochs > 0 || !std::isnan(s.critic_loss) ? std::to_string(s.critic_epochs) : "",
           fmt(s.learning_rate),
           fmt(s.grad_norm),
           std::to_string(s.subspaces),
@@ -320,6 +322,11 @@ void register_train(CLI::App& app) {
   sub->add_option("--critic-replay", c.critic_replay,
                   "Batches the critic fits on (the latest and those before it)")
       ->check(CLI::Range(1, 64))
+      ->capture_default_str();
+  sub->add_option("--critic-holdout", c.critic_holdout,
+                  "Share of each batch held out of the critic's fit to stop it early (0: fit "
+                  "every epoch on all samples)")
+      ->check(CLI::Range(0.0, 0.5))
       ->capture_default_str();
   sub->add_option("--partition-auto-rule", c.partition_auto_rule,
                   std::string("auto K rule: ") + partition::auto_k_rule_choices())

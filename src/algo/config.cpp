@@ -6,22 +6,23 @@
 
 namespace posa::algo {
 
-#define POSA_CONFIG_FIELDS(X)                                                                    \
-  X(env)                                                                                         \
-  X(env_args)                                                                                    \
-  X(estimator)                                                                                   \
-  X(seed)                                                                                        \
-  X(total_steps)                                                                                 \
-  X(num_envs)                                                                                    \
-  X(threads)                                                                                     \
-  X(checkpoint_every) X(ranks) X(steps_per_iteration) X(epochs) X(minibatches) X(learning_rate)  \
-      X(anneal_lr) X(gamma) X(gae_lambda) X(clip) X(clip_value) X(value_coef) X(entropy_coef)    \
-          X(max_grad_norm) X(adam_epsilon) X(normalize_obs) X(scale_reward) X(obs_clip)          \
-              X(reward_clip) X(policy_hidden) X(value_hidden) X(activation) X(init_log_std)      \
-                  X(subspaces) X(baseline) X(covariance) X(critic_hidden) X(critic_fm)           \
-                      X(critic_epochs) X(critic_minibatches) X(critic_lr) X(critic_weight_decay) \
-                          X(critic_replay) X(partition_method) X(partition_auto_rule)            \
-                              X(partition_tau) X(partition_smoothing) X(partition_warmup)        \
+#define POSA_CONFIG_FIELDS(X)                                                                     \
+  X(env)                                                                                          \
+  X(env_args)                                                                                     \
+  X(estimator)                                                                                    \
+  X(seed)                                                                                         \
+  X(total_steps)                                                                                  \
+  X(num_envs)                                                                                     \
+  X(threads)                                                                                      \
+  X(checkpoint_every)                                                                             \
+  X(ranks) X(steps_per_iteration) X(epochs) X(minibatches) X(learning_rate) X(anneal_lr) X(gamma) \
+      X(gae_lambda) X(clip) X(clip_value) X(value_coef) X(entropy_coef) X(max_grad_norm)          \
+          X(adam_epsilon) X(normalize_obs) X(scale_reward) X(obs_clip) X(reward_clip)             \
+              X(policy_hidden) X(value_hidden) X(activation) X(init_log_std) X(subspaces)         \
+                  X(baseline) X(covariance) X(critic_hidden) X(critic_fm) X(critic_epochs)        \
+                      X(critic_minibatches) X(critic_lr) X(critic_weight_decay) X(critic_replay)  \
+                          X(critic_holdout) X(partition_method) X(partition_auto_rule)            \
+                              X(partition_tau) X(partition_smoothing) X(partition_warmup)         \
                                   X(partition_patience) X(partition_statistic)
 
 long TrainConfig::num_iterations() const {
@@ -61,6 +62,13 @@ void TrainConfig::validate() const {
   POSA_REQUIRE(critic_lr > 0, "--critic-lr must be positive");
   POSA_REQUIRE(critic_weight_decay >= 0, "--critic-weight-decay must be non-negative");
   POSA_REQUIRE(critic_replay >= 1 && critic_replay <= 64, "--critic-replay must lie in 1..64");
+  POSA_REQUIRE(critic_holdout >= 0 && critic_holdout <= 0.5,
+               "--critic-holdout must lie in [0, 0.5]");
+  POSA_REQUIRE(
+      critic_holdout == 0 || (critic_holdout_size() >= 1 &&
+                              batch_size() - critic_holdout_size() >= critic_minibatches),
+      "--critic-holdout " + std::to_string(critic_holdout) + " leaves no held-out sample or " +
+          "too few samples for --critic-minibatches in a batch of " + std::to_string(batch_size()));
   POSA_REQUIRE(partition_tau > 0, "--partition-tau must be positive");
   POSA_REQUIRE(partition_smoothing >= 0 && partition_smoothing < 1,
                "--partition-smoothing must lie in [0, 1)");
@@ -77,6 +85,8 @@ void to_json(nlohmann::json& j, const TrainConfig& c) {
 
 void from_json(const nlohmann::json& j, TrainConfig& c) {
   POSA_REQUIRE(j.is_object(), "a run configuration must be a JSON object");
+  // Runs written before the held-out set existed fitted on every sample.
+  if (!j.contains("critic_holdout")) c.critic_holdout = 0.0;
   for (auto it = j.begin(); it != j.end(); ++it) {
     const std::string& key = it.key();
     bool known = false;

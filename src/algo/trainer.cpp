@@ -381,15 +381,45 @@ void Trainer::update_critic_and_partition(IterationStats& stats) {
   // Several batches regularise the fit: one batch of a few thousand noisy
   // advantages is easily memorised by the critic.
   const Index batch = config_.batch_size();
-  const Index slot = (iteration_ % config_.critic_replay) * batch;
-  replay_obs_.middleCols(slot, batch) = obs_buf_;
-  replay_act_.middleCols(slot, batch) = act_buf_;
-  replay_adv_.segment(slot, batch) = adv_flat_;
-  replay_filled_ = std::min<long>(replay_filled_ + 1, config_.critic_replay);
-  const Index n = replay_filled_ * batch;
+  const Index held = config_.critic_holdout_size(), fitted = batch - held;
+  const Index ring = iteration_ % config_.critic_replay;
+  const Index slot = ring * fitted;
   Lap lap;
-  stats.critic_loss = critic_fitter_->fit(critic_params_, *critic_adam_, replay_obs_.leftCols(n),
-                                          replay_act_.leftCols(n), replay_adv_.head(n), rng_);
+  if (held == 0) {
+    replay_obs_.middleCols(slot, batch) = obs_buf_;
+    replay_act_.middleCols(slot, batch) = act_buf_;
+    replay_adv_.segment(slot, batch) = adv_flat_;
+  } else {
+    // A random subset, not a stretch of time steps: neighbouring samples
+    // of one environment are correlated.
+    for (Index i = 0; i < batch; ++i) perm_[static_cast<size_t>(i)] = i;
+    for (Index i = batch - 1; i > 0; --i)
+      std::swap(perm_[static_cast<size_t>(i)],
+                perm_[static_cast<size_t>(rng_.below(static_cast<std::uint64_t>(i + 1)))]);
+    const Index held_slot = config_.critic_replay * fitted + ring * held;
+    for (Index j = 0; j < batch; ++j) {
+      const Index src = perm_[static_cast<size_t>(j)];
+      const Index dst = j < held ? held_slot + j : slot + j - held;
+      replay_obs_.col(dst) = obs_buf_.col(src);
+      replay_act_.col(dst) = act_buf_.col(src);
+      replay_adv_[dst] = adv_flat_[src];
+    }
+  }
+  replay_filled_ = std::min<long>(replay_filled_ + 1, config_.critic_replay);
+  const Index n = replay_filled_ * fitted;
+  if (held == 0) {
+    stats.critic_loss = critic_fitter_->fit(critic_params_, *critic_adam_, replay_obs_.leftCols(n),
+                                            replay_act_.leftCols(n), replay_adv_.head(n), rng_);
+    stats.critic_epochs = config_.critic_epochs;
+  } else {
+    const Index h0 = config_.critic_replay * fitted, nh = replay_filled_ * held;
+    const critic::CriticFitResult fit = critic_fitter_->fit_early_stopping(
+        critic_params_, *critic_adam_, replay_obs_.leftCols(n), replay_act_.leftCols(n),
+        replay_adv_.head(n), replay_obs_.middleCols(h0, nh), replay_act_.middleCols(h0, nh),
+        replay_adv_.segment(h0, nh), rng_);
+    stats.critic_loss = fit.loss;
+    stats.critic_epochs = fit.epochs;
+  }
   check_finite("critic loss", stats.critic_loss);
   POSA_REQUIRE(critic_params_.allFinite(),
                "iteration " + std::to_string(iteration_ + 1) +

@@ -350,13 +350,14 @@ void CriticFitter::run_shard(int s) {
   }
   sh.grad_q = critic_.forward(params_, sh.obs, sh.act, sh.cache) - sh.target;
   sh.sq_sum = sh.grad_q.cast<double>().squaredNorm();
+  if (forward_only_) return;
   sh.grad_q *= grad_scale_;
   critic_.backward(params_, sh.obs, sh.act, sh.cache, sh.grad_q, sh.grad.data(), nullptr);
 }
 
-double CriticFitter::fit(Vector& params, nn::Adam& adam, const Eigen::Ref<const Matrix>& obs,
-                         const Eigen::Ref<const Matrix>& act,
-                         const Eigen::Ref<const Vector>& target, Rng& rng) {
+void CriticFitter::begin_fit(const Vector& params, const Eigen::Ref<const Matrix>& obs,
+                             const Eigen::Ref<const Matrix>& act,
+                             const Eigen::Ref<const Vector>& target) {
   check_fit_data(critic_, params, obs, act, target);
   const Index batch = obs.cols();
   POSA_REQUIRE(batch >= config_.minibatches,
@@ -381,43 +382,115 @@ double CriticFitter::fit(Vector& params, nn::Adam& adam, const Eigen::Ref<const 
   // Loss = mean over the minibatch of (Q - target)^2, without a factor 1/2,
   // so the reported figure is the loss being minimised.
   grad_scale_ = static_cast<Scalar>(2.0 / static_cast<double>(mb_));
-  double last_epoch = 0.0;
-  for (int epoch = 0; epoch < config_.epochs; ++epoch) {
-    for (Index i = batch - 1; i > 0; --i)
-      std::swap(perm_[static_cast<size_t>(i)],
-                perm_[static_cast<size_t>(rng.below(static_cast<std::uint64_t>(i + 1)))]);
-    double sum = 0.0;
-    for (int k = 0; k < config_.minibatches; ++k) {
-      current_k_ = k;
-      if (pool_ != nullptr) {
-        pool_->run(kShards, shard_job_);
-      } else {
-        for (int s = 0; s < kShards; ++s) run_shard(s);
-      }
-      grad_ = shards_[0].grad;
-      double sq = shards_[0].sq_sum;
-      for (int s = 1; s < kShards; ++s) {
-        grad_ += shards_[static_cast<size_t>(s)].grad;
-        sq += shards_[static_cast<size_t>(s)].sq_sum;
-      }
-      sum += sq / static_cast<double>(mb_);
-      if (comm_ != nullptr && comm_->size() > 1) {
-        // Every rank's minibatch has mb_ samples: the mean of the ranks'
-        // gradients is the gradient of their union.
-        comm_->sum(grad_.data(), grad_.size());
-        grad_ *= static_cast<Scalar>(1.0 / comm_->size());
-      }
-      if (config_.max_grad_norm > 0) nn::clip_global_norm({&grad_}, config_.max_grad_norm);
-      adam.step(params, grad_, config_.learning_rate);
+}
+
+double CriticFitter::mean_minibatch_mse(const Vector& params) {
+  params_ = params.data();
+  forward_only_ = true;
+  double sum = 0.0;
+  for (int k = 0; k < config_.minibatches; ++k) {
+    current_k_ = k;
+    if (pool_ != nullptr) {
+      pool_->run(kShards, shard_job_);
+    } else {
+      for (int s = 0; s < kShards; ++s) run_shard(s);
     }
-    last_epoch = sum / config_.minibatches;
+    double sq = 0.0;
+    for (const Shard& sh : shards_) sq += sh.sq_sum;
+    sum += sq / static_cast<double>(mb_);
   }
+  forward_only_ = false;
+  return sum / config_.minibatches;
+}
+
+double CriticFitter::run_epoch(Vector& params, nn::Adam& adam, Rng& rng) {
+  const Index batch = obs_->cols();
+  for (Index i = batch - 1; i > 0; --i)
+    std::swap(perm_[static_cast<size_t>(i)],
+              perm_[static_cast<size_t>(rng.below(static_cast<std::uint64_t>(i + 1)))]);
+  double sum = 0.0;
+  for (int k = 0; k < config_.minibatches; ++k) {
+    current_k_ = k;
+    if (pool_ != nullptr) {
+      pool_->run(kShards, shard_job_);
+    } else {
+      for (int s = 0; s < kShards; ++s) run_shard(s);
+    }
+    grad_ = shards_[0].grad;
+    double sq = shards_[0].sq_sum;
+    for (int s = 1; s < kShards; ++s) {
+      grad_ += shards_[static_cast<size_t>(s)].grad;
+      sq += shards_[static_cast<size_t>(s)].sq_sum;
+    }
+    sum += sq / static_cast<double>(mb_);
+    if (comm_ != nullptr && comm_->size() > 1) {
+      // Every rank's minibatch has mb_ samples: the mean of the ranks'
+      // gradients is the gradient of their union.
+      comm_->sum(grad_.data(), grad_.size());
+      grad_ *= static_cast<Scalar>(1.0 / comm_->size());
+    }
+    if (config_.max_grad_norm > 0) nn::clip_global_norm({&grad_}, config_.max_grad_norm);
+    adam.step(params, grad_, config_.learning_rate);
+  }
+  return sum / config_.minibatches;
+}
+
+void CriticFitter::end_fit(const Vector& params, double loss) {
   obs_ = nullptr;
   act_ = nullptr;
   target_ = nullptr;
-  POSA_REQUIRE(std::isfinite(last_epoch) && params.allFinite(),
+  POSA_REQUIRE(std::isfinite(loss) && params.allFinite(),
                "critic fit diverged (non-finite loss or parameters)");
+}
+
+double CriticFitter::fit(Vector& params, nn::Adam& adam, const Eigen::Ref<const Matrix>& obs,
+                         const Eigen::Ref<const Matrix>& act,
+                         const Eigen::Ref<const Vector>& target, Rng& rng) {
+  begin_fit(params, obs, act, target);
+  double last_epoch = 0.0;
+  for (int epoch = 0; epoch < config_.epochs; ++epoch) last_epoch = run_epoch(params, adam, rng);
+  end_fit(params, last_epoch);
   return last_epoch;
+}
+
+double CriticFitter::holdout_mse(const Vector& params, const Eigen::Ref<const Matrix>& obs,
+                                 const Eigen::Ref<const Matrix>& act,
+                                 const Eigen::Ref<const Vector>& target) {
+  double v[2] = {0.0, static_cast<double>(obs.cols())};
+  if (obs.cols() > 0) {
+    const auto& q = critic_.forward(params.data(), obs, act, holdout_cache_);
+    v[0] = (q - target.transpose()).cast<double>().squaredNorm();
+  }
+  if (comm_ != nullptr && comm_->size() > 1) comm_->sum(v, 2);
+  POSA_REQUIRE(v[1] > 0, "critic fit: the held-out set is empty");
+  return v[0] / v[1];
+}
+
+CriticFitResult CriticFitter::fit_early_stopping(
+    Vector& params, nn::Adam& adam, const Eigen::Ref<const Matrix>& obs,
+    const Eigen::Ref<const Matrix>& act, const Eigen::Ref<const Vector>& target,
+    const Eigen::Ref<const Matrix>& hold_obs, const Eigen::Ref<const Matrix>& hold_act,
+    const Eigen::Ref<const Vector>& hold_target, Rng& rng) {
+  check_fit_data(critic_, params, hold_obs, hold_act, hold_target);
+  CriticFitResult result;
+  result.holdout_mse = holdout_mse(params, hold_obs, hold_act, hold_target);
+  begin_fit(params, obs, act, target);
+  result.loss = std::nan("");
+  best_params_ = params;
+  for (int epoch = 0; epoch < config_.epochs; ++epoch) {
+    const double loss = run_epoch(params, adam, rng);
+    const double held = holdout_mse(params, hold_obs, hold_act, hold_target);
+    if (!(held < result.holdout_mse)) break;
+    result = {loss, epoch + 1, held};
+    best_params_ = params;
+  }
+  params = best_params_;
+  // No epoch kept: the training error is that of the parameters it started
+  // from, measured like an epoch's (over the last order's minibatches, on
+  // the minibatch buffers, which are already sized).
+  if (result.epochs == 0) result.loss = mean_minibatch_mse(params);
+  end_fit(params, result.loss);
+  return result;
 }
 
 double CriticFitter::mse(const Vector& params, const Eigen::Ref<const Matrix>& obs,

@@ -2,6 +2,7 @@
 // Every setting of a training run. Defaults are the well-known PPO MuJoCo
 // settings (Schulman et al. 2017; CleanRL's ppo_continuous_action).
 
+#include <cmath>
 #include <cstdint>
 #include <nlohmann/json_fwd.hpp>
 #include <string>
@@ -64,6 +65,9 @@ struct TrainConfig {
   double critic_lr = 1e-3;
   double critic_weight_decay = 1e-4;  // L2
   int critic_replay = 4;              // the critic fits on the last N batches
+  // Share of every batch the critic does not fit on: its error there stops
+  // the fit early (at most critic_epochs). 0: every epoch, no held-out set.
+  double critic_holdout = 0.1;
 
   // partition learning (learned partitions)
   std::string partition_method = partition::split_method_name(partition::LearnerConfig{}.method);
@@ -82,6 +86,10 @@ struct TrainConfig {
   [[nodiscard]] int batch_size() const { return steps_per_env() * num_envs; }
   [[nodiscard]] long global_batch_size() const { return static_cast<long>(batch_size()) * ranks; }
   [[nodiscard]] int minibatch_size() const { return batch_size() / minibatches; }
+  // Samples of each (per-rank) batch held out of the critic's fit.
+  [[nodiscard]] int critic_holdout_size() const {
+    return static_cast<int>(std::lround(critic_holdout * batch_size()));
+  }
   [[nodiscard]] long num_iterations() const;
 
   // Errors naming the first inconsistent setting.

@@ -65,6 +65,7 @@ struct IterationStats {
   // batch after fitting, and how much of Ahat's variance it explained
   // before it saw the batch (a held-out figure).
   double critic_loss = 0.0, critic_explained_variance = 0.0;
+  int critic_epochs = 0;  // epochs the critic's fit kept (early stopping)
   int subspaces = 1;
   std::string partition;
   PhaseTimes times;
@@ -166,8 +167,10 @@ class Trainer {
   Matrix obs_now_;  // normalised current observations, obs_dim x N
   Matrix obs_buf_, act_buf_, xi_buf_, logp_buf_, mean_buf_;
   Matrix base_buf_, qgrad_buf_;
-  // The critic's training data: the last critic_replay batches, a ring of
-  // batch-sized slots (the latest batch is fitted only after its baselines).
+  // The critic's data: the last critic_replay batches, a ring of slots (the
+  // latest batch is fitted only after its baselines). Each batch's held-out
+  // samples go to the ring's last critic_replay * holdout columns, the rest
+  // to its first ones, so that both sets are contiguous.
   Matrix replay_obs_, replay_act_;
   Vector replay_adv_;
   long replay_filled_ = 0;  // per-block baselines (K x batch) and dQ/da (stein)

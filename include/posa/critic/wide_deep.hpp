@@ -121,6 +121,12 @@ struct CriticFitConfig {
   double max_grad_norm = 10.0;  // <= 0: no clipping
 };
 
+struct CriticFitResult {
+  double loss = 0.0;         // training MSE over the last kept epoch's minibatches
+  int epochs = 0;            // epochs whose parameters were kept
+  double holdout_mse = 0.0;  // held-out MSE at the kept parameters
+};
+
 class CriticFitter {
  public:
   CriticFitter(const WideDeepCritic& critic, CriticFitConfig config);
@@ -143,6 +149,22 @@ class CriticFitter {
   double fit(Vector& params, nn::Adam& adam, const Eigen::Ref<const Matrix>& obs,
              const Eigen::Ref<const Matrix>& act, const Eigen::Ref<const Vector>& target, Rng& rng);
 
+  // The same fit with early stopping: after every epoch the critic's mean
+  // squared error on the held-out samples (hold_*) is measured, the fit
+  // stops at the first epoch that does not improve on the best so far, and
+  // params are left at the best (which may be those it started from).
+  // A critic fitted on a few noisy batches memorises them long before its
+  // epochs run out; the held-out error sees that where the training loss
+  // cannot. In a distributed run the held-out error is that of all ranks'
+  // samples, so every rank stops at the same epoch.
+  CriticFitResult fit_early_stopping(Vector& params, nn::Adam& adam,
+                                     const Eigen::Ref<const Matrix>& obs,
+                                     const Eigen::Ref<const Matrix>& act,
+                                     const Eigen::Ref<const Vector>& target,
+                                     const Eigen::Ref<const Matrix>& hold_obs,
+                                     const Eigen::Ref<const Matrix>& hold_act,
+                                     const Eigen::Ref<const Vector>& hold_target, Rng& rng);
+
   // Mean squared error of the critic on a batch (no update).
   double mse(const Vector& params, const Eigen::Ref<const Matrix>& obs,
              const Eigen::Ref<const Matrix>& act, const Eigen::Ref<const Vector>& target);
@@ -160,6 +182,16 @@ class CriticFitter {
   // Gathers shard s's columns of minibatch current_k_ and computes its
   // squared errors and gradient.
   void run_shard(int s);
+  // Sizes the shards for minibatches of batch / minibatches and shuffles
+  // nothing yet; run_epoch then draws the order and takes the steps.
+  void begin_fit(const Vector& params, const Eigen::Ref<const Matrix>& obs,
+                 const Eigen::Ref<const Matrix>& act, const Eigen::Ref<const Vector>& target);
+  double run_epoch(Vector& params, nn::Adam& adam, Rng& rng);  // mean minibatch MSE
+  double mean_minibatch_mse(const Vector& params);             // the same, without steps
+  void end_fit(const Vector& params, double loss);
+  // Held-out MSE over all ranks.
+  double holdout_mse(const Vector& params, const Eigen::Ref<const Matrix>& obs,
+                     const Eigen::Ref<const Matrix>& act, const Eigen::Ref<const Vector>& target);
 
   const WideDeepCritic& critic_;
   CriticFitConfig config_;
@@ -173,9 +205,12 @@ class CriticFitter {
   const Eigen::Ref<const Matrix>* act_ = nullptr;
   const Eigen::Ref<const Vector>* target_ = nullptr;
   Index current_k_ = 0, mb_ = 0;
+  bool forward_only_ = false;
   Scalar grad_scale_ = 0;
   WideDeepCritic::Cache eval_cache_;  // mse() on whole batches leaves the minibatch buffers alone
+  WideDeepCritic::Cache holdout_cache_;
   Vector grad_;
+  Vector best_params_;  // early stopping's best so far
   std::vector<Index> perm_;
 };
 
