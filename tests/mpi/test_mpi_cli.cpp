@@ -80,7 +80,7 @@ TEST(MpiCli, InterruptedRunResumesToTheSameRun) {
   const std::string csv = (cut / "progress.csv").string();
   const std::string script = mpirun(2) + kRun + shell_quote(cut.string()) +
                              " & pid=$!; n=0; while [ $(cat " + shell_quote(csv) +
-                             " 2>/dev/null | wc -l) -lt 5 ] && [ $n -lt 1200 ]; do sleep 0.05; "
+                             " 2>/dev/null | wc -l) -lt 5 ] && [ $n -lt 4800 ]; do sleep 0.05; "
                              "n=$((n+1)); done; kill -INT $pid; wait $pid";
   const auto interrupted = run_shell("bash -c " + shell_quote(script));
   ASSERT_LT(rows_without_timings(csv).size(), kRows) << "the run ended first";
@@ -105,7 +105,7 @@ TEST(MpiCli, ARankThatDiesEndsTheJobAndLeavesAGoodCheckpoint) {
   const std::string script =
       mpirun(2) + kRun + shell_quote(dir.string()) + " & pid=$!; n=0; while [ $(cat " +
       shell_quote(csv) +
-      " 2>/dev/null | wc -l) -lt 4 ] && [ $n -lt 1200 ]; do sleep 0.05; n=$((n+1)); done; "
+      " 2>/dev/null | wc -l) -lt 4 ] && [ $n -lt 4800 ]; do sleep 0.05; n=$((n+1)); done; "
       "child=$(awk -v p=$pid '$4 == p {print $1}' /proc/[0-9]*/stat 2>/dev/null | tail -1); "
       "kill -KILL $child; wait $pid";
   const auto killed = run_shell("bash -c " + shell_quote(script));
