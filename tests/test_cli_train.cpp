@@ -95,9 +95,10 @@ TEST(CliTrain, WritesTheRunDirectoryAndResumesToTheSameRows) {
   EXPECT_TRUE(fs::exists(a / "checkpoint.posa"));
   const auto rows = read_lines(a / "progress.csv");
   ASSERT_EQ(rows.size(), 7u);  // header + 6 iterations
-  for (const char* col : {"iteration", "total_steps", "wall_s", "sps", "episode_return_mean",
-                          "episodes", "policy_loss", "value_loss", "critic_loss", "approx_kl",
-                          "clip_frac", "entropy", "critic_epochs", "subspaces", "partition"})
+  for (const char* col :
+       {"iteration", "total_steps", "wall_s", "sps", "episode_return_mean", "episodes",
+        "policy_loss", "value_loss", "critic_loss", "approx_kl", "clip_frac", "entropy",
+        "critic_epochs", "baseline_scale", "subspaces", "partition"})
     EXPECT_NE(rows[0].find(col), std::string::npos) << col;
   std::ifstream cfg_in(a / "config.json");
   const auto cfg = nlohmann::json::parse(cfg_in);

@@ -1,5 +1,6 @@
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <nlohmann/json.hpp>
 #include <string>
@@ -215,6 +216,42 @@ TEST(Trainer, CriticFitStopsEarlyOnItsHeldOutSamples) {
     c.critic_holdout = bad;
     EXPECT_THROW(Trainer{c}, Error) << bad;
   }
+}
+
+// The baselines come from c Q with c fitted on the previous batch: 0 in the
+// first iteration, so that iteration's policy update is the one without a
+// baseline, bit for bit (every baseline, and stein's dQ/da, is scaled);
+// later c lies in [0, 1]. Without shrinking c is 1. A configuration
+// without the key means no shrinking.
+TEST(Trainer, BaselinesShrinkByThePreviousBatchsFit) {
+  for (const char* preset : {"asdg", "gadb"}) {
+    TrainConfig c = small_config("Quadratic-m6-k2:horizon=50", 6);
+    c.estimator = preset;
+    c.subspaces = std::string(preset) == "asdg" ? "2" : "";
+    TrainConfig none = c;
+    none.baseline = "none";
+    Trainer shrunk(c), plain(none);
+    EXPECT_EQ(shrunk.iterate().baseline_scale, 0.0) << preset;
+    plain.iterate();
+    EXPECT_EQ(shrunk.policy().params(), plain.policy().params()) << preset;
+    std::vector<double> scales;
+    while (!shrunk.done()) scales.push_back(shrunk.iterate().baseline_scale);
+    for (double s : scales) {
+      EXPECT_GE(s, 0.0) << preset;
+      EXPECT_LE(s, 1.0) << preset;
+    }
+    EXPECT_GT(*std::max_element(scales.begin(), scales.end()), 0.0) << preset;
+
+    c.critic_shrink = false;
+    Trainer full(c);
+    EXPECT_EQ(full.iterate().baseline_scale, 1.0) << preset;
+    EXPECT_NE(full.policy().params(), plain.policy().params()) << preset;
+  }
+  nlohmann::json j = small_config("Hopper-v4", 1);
+  j.erase("critic_shrink");
+  TrainConfig old = small_config("Hopper-v4", 1);
+  from_json(j, old);
+  EXPECT_FALSE(old.critic_shrink);
 }
 
 // Without --gamma the run takes the task's discount: 0 for the quadratic

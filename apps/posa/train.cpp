@@ -60,6 +60,7 @@ const std::vector<std::string>& columns() {
                                           "explained_variance",
                                           "critic_explained_variance",
                                           "critic_epochs",
+                                          "baseline_scale",
                                           "learning_rate",
                                           "grad_norm",
                                           "subspaces",
@@ -83,6 +84,7 @@ std::vector<std::string> row(const algo::IterationStats& s) {
           fmt(s.explained_variance),
           fmt(s.critic_explained_variance),
           s.critic_epochs > 0 || !std::isnan(s.critic_loss) ? std::to_string(s.critic_epochs) : "",
+          std::isnan(s.critic_loss) ? "" : fmt(s.baseline_scale),
           fmt(s.learning_rate),
           fmt(s.grad_norm),
           std::to_string(s.subspaces),
@@ -327,6 +329,10 @@ void register_train(CLI::App& app) {
                   "Share of each batch held out of the critic's fit to stop it early (0: fit "
                   "every epoch on all samples)")
       ->check(CLI::Range(0.0, 0.5))
+      ->capture_default_str();
+  sub->add_option("--critic-shrink", c.critic_shrink,
+                  "Scale the critic's baselines by the previous batch's regression coefficient "
+                  "of the advantages on the critic (true/false)")
       ->capture_default_str();
   sub->add_option("--partition-auto-rule", c.partition_auto_rule,
                   std::string("auto K rule: ") + partition::auto_k_rule_choices())

@@ -1,5 +1,6 @@
 #include "posa/algo/trainer.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <nlohmann/json.hpp>
@@ -371,9 +372,28 @@ void Trainer::compute_baselines(IterationStats& stats) {
   q.value(obs_buf_, act_buf_, q_row_);
   stats.critic_explained_variance = explained_variance(adv_flat_.cast<double>().array(),
                                                        q_row_.transpose().cast<double>().array());
-  estimator::compute_baselines(
-      q, spec_.baseline, policy_.partition(), obs_buf_, act_buf_, mean_buf_, base_buf_,
-      spec_.baseline == estimator::Baseline::kStein ? &qgrad_buf_ : nullptr, base_ws_);
+  const bool stein = spec_.baseline == estimator::Baseline::kStein;
+  estimator::compute_baselines(q, spec_.baseline, policy_.partition(), obs_buf_, act_buf_,
+                               mean_buf_, base_buf_, stein ? &qgrad_buf_ : nullptr, base_ws_);
+  stats.baseline_scale = 1.0;
+  if (!config_.critic_shrink) return;
+  // Every baseline is linear in Q, so scaling the baselines (and dQ/da)
+  // by c is fitting them with the critic c Q.
+  const auto c = static_cast<Scalar>(baseline_scale_);
+  base_buf_ *= c;
+  if (stein) qgrad_buf_ *= c;
+  stats.baseline_scale = baseline_scale_;
+  // The next batch's c: least squares of Ahat on this batch's predictions,
+  // made before the critic saw it, over all ranks.
+  const auto a = adv_flat_.cast<double>().array();
+  const auto p = q_row_.transpose().cast<double>().array();
+  double sums[5] = {a.sum(), p.sum(), (a * p).sum(), p.square().sum(),
+                    static_cast<double>(a.size())};
+  comm_->sum(sums, 5);
+  const double n = sums[4];
+  const double cov = sums[2] / n - (sums[0] / n) * (sums[1] / n);
+  const double var = sums[3] / n - (sums[1] / n) * (sums[1] / n);
+  baseline_scale_ = var > 0 ? std::clamp(cov / var, 0.0, 1.0) : 0.0;
 }
 
 void Trainer::update_critic_and_partition(IterationStats& stats) {
@@ -734,6 +754,7 @@ io::Checkpoint Trainer::checkpoint() const {
     w.put_matrix(replay_adv_);
     w.put<std::uint8_t>(learner_ ? 1 : 0);
     if (learner_) learner_->save(w);
+    if (config_.critic_shrink) w.put<double>(baseline_scale_);
     ck.set("critic", w.take());
   }
   {
@@ -808,6 +829,11 @@ std::unique_ptr<Trainer> Trainer::from_checkpoint(const io::Checkpoint& ck,
         has_learner == (t->learner_ != nullptr),
         "checkpoint section 'critic': partition learner state does not match the configuration");
     if (t->learner_) t->learner_->load(r);
+    if (config.critic_shrink) {
+      t->baseline_scale_ = r.get<double>();
+      POSA_REQUIRE(t->baseline_scale_ >= 0 && t->baseline_scale_ <= 1,
+                   "checkpoint section 'critic': baseline scale out of [0, 1]");
+    }
     r.expect_end();
   }
   {

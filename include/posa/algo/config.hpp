@@ -68,6 +68,12 @@ struct TrainConfig {
   // Share of every batch the critic does not fit on: its error there stops
   // the fit early (at most critic_epochs). 0: every epoch, no held-out set.
   double critic_holdout = 0.1;
+  // Baselines from c Q instead of Q, with c the regression coefficient of
+  // the advantages on the critic's predictions in the previous batch,
+  // clipped to [0, 1] (0 in the first iteration): a critic that predicts
+  // nothing gets no say. c is fixed before the batch is drawn, so the
+  // estimators stay unbiased.
+  bool critic_shrink = true;
 
   // partition learning (learned partitions)
   std::string partition_method = partition::split_method_name(partition::LearnerConfig{}.method);

@@ -65,7 +65,8 @@ struct IterationStats {
   // batch after fitting, and how much of Ahat's variance it explained
   // before it saw the batch (a held-out figure).
   double critic_loss = 0.0, critic_explained_variance = 0.0;
-  int critic_epochs = 0;  // epochs the critic's fit kept (early stopping)
+  int critic_epochs = 0;        // epochs the critic's fit kept (early stopping)
+  double baseline_scale = 1.0;  // c of the baselines c Q (TrainConfig::critic_shrink)
   int subspaces = 1;
   std::string partition;
   PhaseTimes times;
@@ -173,7 +174,9 @@ class Trainer {
   // to its first ones, so that both sets are contiguous.
   Matrix replay_obs_, replay_act_;
   Vector replay_adv_;
-  long replay_filled_ = 0;  // per-block baselines (K x batch) and dQ/da (stein)
+  long replay_filled_ = 0;
+  double baseline_scale_ = 0.0;  // for this iteration's baselines (critic_shrink)  // per-block
+                                 // baselines (K x batch) and dQ/da (stein)
   estimator::BaselineWorkspace base_ws_;
   estimator::RowVector q_row_;
   MatrixD hessian_;
