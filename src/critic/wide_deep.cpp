@@ -384,21 +384,23 @@ void CriticFitter::begin_fit(const Vector& params, const Eigen::Ref<const Matrix
   grad_scale_ = static_cast<Scalar>(2.0 / static_cast<double>(mb_));
 }
 
+double CriticFitter::run_shards(int k) {
+  current_k_ = k;
+  if (pool_ != nullptr) {
+    pool_->run(kShards, shard_job_);
+  } else {
+    for (int s = 0; s < kShards; ++s) run_shard(s);
+  }
+  double sq = 0.0;
+  for (const Shard& sh : shards_) sq += sh.sq_sum;
+  return sq;
+}
+
 double CriticFitter::mean_minibatch_mse(const Vector& params) {
   params_ = params.data();
   forward_only_ = true;
   double sum = 0.0;
-  for (int k = 0; k < config_.minibatches; ++k) {
-    current_k_ = k;
-    if (pool_ != nullptr) {
-      pool_->run(kShards, shard_job_);
-    } else {
-      for (int s = 0; s < kShards; ++s) run_shard(s);
-    }
-    double sq = 0.0;
-    for (const Shard& sh : shards_) sq += sh.sq_sum;
-    sum += sq / static_cast<double>(mb_);
-  }
+  for (int k = 0; k < config_.minibatches; ++k) sum += run_shards(k) / static_cast<double>(mb_);
   forward_only_ = false;
   return sum / config_.minibatches;
 }
@@ -410,19 +412,9 @@ double CriticFitter::run_epoch(Vector& params, nn::Adam& adam, Rng& rng) {
               perm_[static_cast<size_t>(rng.below(static_cast<std::uint64_t>(i + 1)))]);
   double sum = 0.0;
   for (int k = 0; k < config_.minibatches; ++k) {
-    current_k_ = k;
-    if (pool_ != nullptr) {
-      pool_->run(kShards, shard_job_);
-    } else {
-      for (int s = 0; s < kShards; ++s) run_shard(s);
-    }
+    sum += run_shards(k) / static_cast<double>(mb_);
     grad_ = shards_[0].grad;
-    double sq = shards_[0].sq_sum;
-    for (int s = 1; s < kShards; ++s) {
-      grad_ += shards_[static_cast<size_t>(s)].grad;
-      sq += shards_[static_cast<size_t>(s)].sq_sum;
-    }
-    sum += sq / static_cast<double>(mb_);
+    for (int s = 1; s < kShards; ++s) grad_ += shards_[static_cast<size_t>(s)].grad;
     if (comm_ != nullptr && comm_->size() > 1) {
       // Every rank's minibatch has mb_ samples: the mean of the ranks'
       // gradients is the gradient of their union.

@@ -182,6 +182,9 @@ class CriticFitter {
   // Gathers shard s's columns of minibatch current_k_ and computes its
   // squared errors and gradient.
   void run_shard(int s);
+  // Runs both shards of minibatch k (on the pool, if any); their summed
+  // squared errors.
+  double run_shards(int k);
   // Sizes the shards for minibatches of batch / minibatches and shuffles
   // nothing yet; run_epoch then draws the order and takes the steps.
   void begin_fit(const Vector& params, const Eigen::Ref<const Matrix>& obs,
