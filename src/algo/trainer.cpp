@@ -413,9 +413,7 @@ void Trainer::update_critic_and_partition(IterationStats& stats) {
     // A random subset, not a stretch of time steps: neighbouring samples
     // of one environment are correlated.
     for (Index i = 0; i < batch; ++i) perm_[static_cast<size_t>(i)] = i;
-    for (Index i = batch - 1; i > 0; --i)
-      std::swap(perm_[static_cast<size_t>(i)],
-                perm_[static_cast<size_t>(rng_.below(static_cast<std::uint64_t>(i + 1)))]);
+    shuffle(perm_, rng_);
     const Index held_slot = config_.critic_replay * fitted + ring * held;
     for (Index j = 0; j < batch; ++j) {
       const Index src = perm_[static_cast<size_t>(j)];
@@ -465,9 +463,7 @@ void Trainer::update(IterationStats& stats) {
   long count = 0;
   for (Index i = 0; i < batch; ++i) perm_[static_cast<size_t>(i)] = i;
   for (int epoch = 0; epoch < config_.epochs; ++epoch) {
-    for (Index i = batch - 1; i > 0; --i)
-      std::swap(perm_[static_cast<size_t>(i)],
-                perm_[static_cast<size_t>(rng_.below(static_cast<std::uint64_t>(i + 1)))]);
+    shuffle(perm_, rng_);
     for (int m = 0; m < config_.minibatches; ++m) {
       current_minibatch_ = m;
       venv_.pool().run(2, minibatch_job_);

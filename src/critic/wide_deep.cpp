@@ -406,10 +406,7 @@ double CriticFitter::mean_minibatch_mse(const Vector& params) {
 }
 
 double CriticFitter::run_epoch(Vector& params, nn::Adam& adam, Rng& rng) {
-  const Index batch = obs_->cols();
-  for (Index i = batch - 1; i > 0; --i)
-    std::swap(perm_[static_cast<size_t>(i)],
-              perm_[static_cast<size_t>(rng.below(static_cast<std::uint64_t>(i + 1)))]);
+  shuffle(perm_, rng);
   double sum = 0.0;
   for (int k = 0; k < config_.minibatches; ++k) {
     sum += run_shards(k) / static_cast<double>(mb_);

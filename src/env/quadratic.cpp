@@ -133,8 +133,7 @@ Partition draw_partition(const QuadraticSpec& spec) {
   // A contiguous draw has probability at most 1/3 (M = 4, K = 2); the cap
   // only guards against an endless loop.
   for (int attempt = 0; attempt < 1000; ++attempt) {
-    if (!spec.zero_state)
-      for (size_t i = m - 1; i > 0; --i) std::swap(order[i], order[perm_rng.below(i + 1)]);
+    if (!spec.zero_state) shuffle(order, perm_rng);
     std::vector<std::vector<int>> blocks(k);
     size_t next = 0;
     for (size_t b = 0; b < k; ++b) {

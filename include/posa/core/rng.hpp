@@ -10,6 +10,8 @@
 
 #include <array>
 #include <cstdint>
+#include <utility>
+#include <vector>
 
 namespace posa {
 
@@ -54,5 +56,13 @@ class Rng {
   double spare_normal_ = 0.0;
   bool has_spare_ = false;
 };
+
+// Fisher-Yates shuffle of v in place: swaps v[i] with v[below(i + 1)] for
+// i from the back, so every caller draws the same numbers in the same order.
+template <class T>
+void shuffle(std::vector<T>& v, Rng& rng) {
+  for (std::size_t i = v.size(); i > 1; --i)
+    std::swap(v[i - 1], v[static_cast<std::size_t>(rng.below(static_cast<std::uint64_t>(i)))]);
+}
 
 }  // namespace posa
