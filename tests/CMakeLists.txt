@@ -33,6 +33,7 @@ if(POSA_HAVE_MPI AND NOT POSA_SANITIZE)
   add_executable(posa_mpi_cli_tests mpi/test_mpi_cli.cpp)
   target_link_libraries(posa_mpi_cli_tests PRIVATE posa GTest::gtest GTest::gtest_main posa_warnings)
   target_compile_definitions(posa_mpi_cli_tests PRIVATE POSA_CLI_PATH="$<TARGET_FILE:posa_cli>"
+                             POSA_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data"
                              POSA_MPIRUN="${MPIEXEC_EXECUTABLE} ${POSA_MPIRUN_FLAGS_TEXT}")
   add_dependencies(posa_mpi_cli_tests posa_cli)
   gtest_discover_tests(posa_mpi_cli_tests DISCOVERY_TIMEOUT 60 PROPERTIES PROCESSORS 2)

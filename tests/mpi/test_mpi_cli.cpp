@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "../cli_runner.hpp"
+#include "../golden.hpp"
 #include "posa/analysis/runs.hpp"
 #include "posa/io/checkpoint.hpp"
 
@@ -128,6 +129,29 @@ TEST(MpiCli, OnlyTrainRunsUnderMpirun) {
   EXPECT_NE(run.output.find("posa envs does not run under mpirun; only posa train is distributed"),
             std::string::npos)
       << run.output;
+}
+
+// The golden runs of two ranks (data/golden/cases.txt) reproduce their
+// progress.csv column by column.
+TEST(MpiCli, GoldenRunsReproduceTheirProgressFiles) {
+  POSA_REQUIRE_GOLDEN_FILES();
+  const auto cases = testing::golden_cases(2);
+  ASSERT_FALSE(cases.empty());
+  for (const auto& c : cases) {
+    const auto dir = fresh_dir("mpi-golden-" + c.name);
+    const auto run =
+        run_shell(mpirun(c.ranks) + " train " + c.args + " --quiet --out " + shell_quote(dir.string()));
+    ASSERT_EQ(run.exit_code, 0) << run.output;
+    const auto golden = testing::golden_dir() / (c.name + ".csv");
+    if (testing::golden_write_mode()) {
+      std::filesystem::create_directories(golden.parent_path());
+      std::filesystem::copy_file(dir / "progress.csv", golden,
+                                 std::filesystem::copy_options::overwrite_existing);
+    } else {
+      EXPECT_EQ(testing::compare_with_golden(dir / "progress.csv", golden), "") << c.name;
+    }
+    std::filesystem::remove_all(dir);
+  }
 }
 
 }  // namespace
