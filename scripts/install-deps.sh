@@ -6,6 +6,7 @@ set -euo pipefail
 
 packages=(
   build-essential cmake
+  clang-format       # the formatting check of CI (scripts/check-format.sh)
   libeigen3-dev      # linear algebra
   libmujoco-dev      # physics (MuJoCo 2.2.2)
   libcli11-dev       # command line

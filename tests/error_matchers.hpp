@@ -28,7 +28,8 @@ inline std::string error_message(const std::function<void()>& fn) {
 }
 
 // `fn` throws a posa::Error whose message contains every fragment.
-inline void expect_error(const std::function<void()>& fn, const std::vector<std::string>& fragments) {
+inline void expect_error(const std::function<void()>& fn,
+                         const std::vector<std::string>& fragments) {
   const std::string msg = error_message(fn);
   for (const auto& f : fragments)
     EXPECT_NE(msg.find(f), std::string::npos) << "message '" << msg << "' lacks '" << f << "'";

@@ -66,7 +66,9 @@ struct GoldenCase {
   std::string args;  // of posa train, without --out
 };
 
-inline void PrintTo(const GoldenCase& c, std::ostream* os) { *os << c.name; }
+inline void PrintTo(const GoldenCase& c, std::ostream* os) {
+  *os << c.name;
+}
 
 inline std::string trim(const std::string& s) {
   const auto b = s.find_first_not_of(" \t");
@@ -133,20 +135,19 @@ inline std::string compare_with_golden(const std::filesystem::path& actual,
              std::to_string(g[r].size());
     for (size_t c = 0; c < g[r].size(); ++c)
       if (a[r][c] != g[r][c])
-        return "row " + std::to_string(r) + ", column " + g[0][c] + ": " + a[r][c] +
-               ", golden " + g[r][c];
+        return "row " + std::to_string(r) + ", column " + g[0][c] + ": " + a[r][c] + ", golden " +
+               g[r][c];
   }
   return "";
 }
 
 // Skips the calling test when this build has no golden files (outside
 // write mode).
-#define POSA_REQUIRE_GOLDEN_FILES()                                                      \
-  do {                                                                                   \
-    if (!::posa::testing::golden_write_mode() &&                                         \
-        !std::filesystem::exists(::posa::testing::golden_dir()))                         \
-      GTEST_SKIP() << "no golden files for this build (" << ::posa::testing::golden_dir() \
-                   << ")";                                                               \
+#define POSA_REQUIRE_GOLDEN_FILES()                                                               \
+  do {                                                                                            \
+    if (!::posa::testing::golden_write_mode() &&                                                  \
+        !std::filesystem::exists(::posa::testing::golden_dir()))                                  \
+      GTEST_SKIP() << "no golden files for this build (" << ::posa::testing::golden_dir() << ")"; \
   } while (0)
 
 }  // namespace posa::testing

@@ -14,7 +14,8 @@ TEST(Gae, HandComputedCaseWithBothKindsOfEpisodeEnd) {
   r << 1.0, 2.0, 0.5, -1.0, 3.0;
   v << 0.2, 0.4, 0.1, 0.3, 0.6;
   fv(0, 3) = 0.7;  // V(final observation) of the truncated episode
-  MatrixT<std::uint8_t> term = MatrixT<std::uint8_t>::Zero(1, 5), trunc = MatrixT<std::uint8_t>::Zero(1, 5);
+  MatrixT<std::uint8_t> term = MatrixT<std::uint8_t>::Zero(1, 5),
+                        trunc = MatrixT<std::uint8_t>::Zero(1, 5);
   term(0, 1) = 1;
   trunc(0, 3) = 1;
   VectorD last(1);

@@ -53,18 +53,30 @@ algo::TrainConfig config_of(const GoldenCase& c) {
   std::istringstream in(c.args);
   std::string flag, value;
   while (in >> flag >> value) {
-    if (flag == "--env") cfg.env = value;
-    else if (flag == "--estimator") cfg.estimator = value;
-    else if (flag == "--seed") cfg.seed = std::stoull(value);
-    else if (flag == "--steps") cfg.total_steps = std::stol(value);
-    else if (flag == "--steps-per-iteration") cfg.steps_per_iteration = std::stoi(value);
-    else if (flag == "--envs") cfg.num_envs = std::stoi(value);
-    else if (flag == "--threads") cfg.threads = std::stoi(value);
-    else if (flag == "--epochs") cfg.epochs = std::stoi(value);
-    else if (flag == "--minibatches") cfg.minibatches = std::stoi(value);
-    else if (flag == "--partition-warmup") cfg.partition_warmup = std::stoi(value);
-    else if (flag == "--partition-patience") cfg.partition_patience = std::stoi(value);
-    else ADD_FAILURE() << "config_of does not know " << flag;
+    if (flag == "--env")
+      cfg.env = value;
+    else if (flag == "--estimator")
+      cfg.estimator = value;
+    else if (flag == "--seed")
+      cfg.seed = std::stoull(value);
+    else if (flag == "--steps")
+      cfg.total_steps = std::stol(value);
+    else if (flag == "--steps-per-iteration")
+      cfg.steps_per_iteration = std::stoi(value);
+    else if (flag == "--envs")
+      cfg.num_envs = std::stoi(value);
+    else if (flag == "--threads")
+      cfg.threads = std::stoi(value);
+    else if (flag == "--epochs")
+      cfg.epochs = std::stoi(value);
+    else if (flag == "--minibatches")
+      cfg.minibatches = std::stoi(value);
+    else if (flag == "--partition-warmup")
+      cfg.partition_warmup = std::stoi(value);
+    else if (flag == "--partition-patience")
+      cfg.partition_patience = std::stoi(value);
+    else
+      ADD_FAILURE() << "config_of does not know " << flag;
   }
   return cfg;
 }

@@ -33,14 +33,46 @@ struct ModelFigures {
 
 const std::vector<ModelFigures>& figures() {
   static const std::vector<ModelFigures> f{
-      {"Hopper-v4", "hopper.xml", "hopper_qpos.json", 6, 6, 3, 15.82, {200, 200, 200}, 0.002, 4, 11, 1.0},
-      {"Walker2d-v4", "walker2d.xml", "walker2d_qpos.json", 9, 9, 6, 23.68, std::vector<double>(6, 100.0), 0.002, 4,
-       17, 1.0},
-      {"HalfCheetah-v4", "half_cheetah.xml", "half_cheetah_qpos.json", 9, 9, 6, 14.0, {120, 90, 60, 120, 60, 30},
-       0.01, 5, 17, 1.0},
-      {"Ant-v4", "ant.xml", "ant_qpos.json", 15, 14, 8, 0.911, std::vector<double>(8, 150.0), 0.01, 5, 27, 1.0},
-      {"Humanoid-v4", "humanoid.xml", "humanoid_qpos.json", 24, 23, 17, 42.12,
-       {100, 100, 100, 100, 100, 300, 200, 100, 100, 300, 200, 25, 25, 25, 25, 25, 25}, 0.003, 5, 376, 0.4},
+      {"Hopper-v4",
+       "hopper.xml",
+       "hopper_qpos.json",
+       6,
+       6,
+       3,
+       15.82,
+       {200, 200, 200},
+       0.002,
+       4,
+       11,
+       1.0},
+      {"Walker2d-v4", "walker2d.xml", "walker2d_qpos.json", 9, 9, 6, 23.68,
+       std::vector<double>(6, 100.0), 0.002, 4, 17, 1.0},
+      {"HalfCheetah-v4",
+       "half_cheetah.xml",
+       "half_cheetah_qpos.json",
+       9,
+       9,
+       6,
+       14.0,
+       {120, 90, 60, 120, 60, 30},
+       0.01,
+       5,
+       17,
+       1.0},
+      {"Ant-v4", "ant.xml", "ant_qpos.json", 15, 14, 8, 0.911, std::vector<double>(8, 150.0), 0.01,
+       5, 27, 1.0},
+      {"Humanoid-v4",
+       "humanoid.xml",
+       "humanoid_qpos.json",
+       24,
+       23,
+       17,
+       42.12,
+       {100, 100, 100, 100, 100, 300, 200, 100, 100, 300, 200, 25, 25, 25, 25, 25, 25},
+       0.003,
+       5,
+       376,
+       0.4},
   };
   return f;
 }
@@ -95,7 +127,8 @@ TEST(MujocoModels, ReproduceBenchmarkDynamicsFixtures) {
         // control, which the chaotic dynamics amplify to ~1e-7 in 100 steps.
         volatile double a = 0.37 * t;
         volatile double b = 1.3 * j;
-        d->ctrl[j] = std::clamp(0.8 * std::sin(a + b), m->actuator_ctrlrange[2 * j], m->actuator_ctrlrange[2 * j + 1]);
+        d->ctrl[j] = std::clamp(0.8 * std::sin(a + b), m->actuator_ctrlrange[2 * j],
+                                m->actuator_ctrlrange[2 * j + 1]);
       }
       for (int s = 0; s < f.frame_skip; ++s) mj_step(m, d);
       for (int i = 0; i < m->nq; ++i) {
@@ -179,7 +212,8 @@ TEST(MujocoEnv, ObservationAndRewardFollowTheDefinitions) {
       size_t k = 0;
       for (int i = skip; i < m->nq; ++i) EXPECT_EQ(obs[k++], d->qpos[i]);
       const bool clip_vel = id == "Hopper-v4" || id == "Walker2d-v4";
-      for (int i = 0; i < m->nv; ++i) EXPECT_EQ(obs[k++], clip_vel ? std::clamp(d->qvel[i], -10.0, 10.0) : d->qvel[i]);
+      for (int i = 0; i < m->nv; ++i)
+        EXPECT_EQ(obs[k++], clip_vel ? std::clamp(d->qvel[i], -10.0, 10.0) : d->qvel[i]);
       if (id == "Humanoid-v4") {
         for (int i = 0; i < 10 * m->nbody; ++i) EXPECT_EQ(obs[k++], d->cinert[i]);
         for (int i = 0; i < 6 * m->nbody; ++i) EXPECT_EQ(obs[k++], d->cvel[i]);
@@ -303,7 +337,8 @@ TEST(MujocoEnv, ResetNoiseFollowsTheDefinition) {
       for (int i = 0; i < m->nq; ++i) {
         // MuJoCo renormalises a free joint's quaternion (qpos[3:7]) in place.
         const bool quaternion = m->jnt_type[0] == mjJNT_FREE && i >= 3 && i < 7;
-        if (!quaternion) max_qpos_dev = std::max(max_qpos_dev, std::abs(me->data()->qpos[i] - m->qpos0[i]));
+        if (!quaternion)
+          max_qpos_dev = std::max(max_qpos_dev, std::abs(me->data()->qpos[i] - m->qpos0[i]));
       }
       for (int i = 0; i < m->nv; ++i) {
         max_qvel = std::max(max_qvel, std::abs(me->data()->qvel[i]));
@@ -360,8 +395,9 @@ TEST(MujocoEnv, BadActionsAreClearErrors) {
   };
   EXPECT_NE(message({0.0, 0.0}).find("action has 2 values, expected 3"), std::string::npos);
   EXPECT_NE(message({0.0, std::nan(""), 0.0}).find("action[1] is not finite"), std::string::npos);
-  EXPECT_NE(message({0.0, 0.0, std::numeric_limits<double>::infinity()}).find("action[2] is not finite"),
-            std::string::npos);
+  EXPECT_NE(
+      message({0.0, 0.0, std::numeric_limits<double>::infinity()}).find("action[2] is not finite"),
+      std::string::npos);
   EXPECT_NE(message({0.0, 0.0, 0.0}).find("no error"), std::string::npos);
 }
 

@@ -4,8 +4,6 @@
 
 #include <gtest/gtest.h>
 
-#include "error_matchers.hpp"
-
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
@@ -13,6 +11,7 @@
 #include <string>
 #include <vector>
 
+#include "error_matchers.hpp"
 #include "posa/core/error.hpp"
 #include "posa/core/rng.hpp"
 #include "posa/env/normalize.hpp"

@@ -3,13 +3,12 @@
 
 #include <gtest/gtest.h>
 
-#include "error_matchers.hpp"
-
 #include <algorithm>
 #include <functional>
 #include <string>
 #include <vector>
 
+#include "error_matchers.hpp"
 #include "posa/core/error.hpp"
 #include "posa/partition/partition.hpp"
 

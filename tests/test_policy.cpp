@@ -7,8 +7,6 @@
 
 #include <gtest/gtest.h>
 
-#include "error_matchers.hpp"
-
 #include <Eigen/Cholesky>
 #include <Eigen/LU>
 #include <cmath>
@@ -17,6 +15,7 @@
 #include <string>
 #include <vector>
 
+#include "error_matchers.hpp"
 #include "posa/core/error.hpp"
 #include "posa/core/rng.hpp"
 #include "posa/io/bytes.hpp"

@@ -15,7 +15,9 @@ std::map<const CLI::App*, Runner>& runners() {
 
 }  // namespace
 
-void add_command(CLI::App* sub, Runner run) { runners()[sub] = std::move(run); }
+void add_command(CLI::App* sub, Runner run) {
+  runners()[sub] = std::move(run);
+}
 
 int run_selected(const CLI::App& app) {
   for (const CLI::App* sub : app.get_subcommands()) {
@@ -57,13 +59,16 @@ std::vector<std::string> expand_config_file(int argc, char** argv) {
       line = trim(line.substr(0, line.find('#')));
       if (line.empty() || line.front() == '[') continue;
       const auto eq = line.find('=');
-      POSA_REQUIRE(eq != std::string::npos && eq > 0,
-                   path + ":" + std::to_string(number) + ": expected key = value, got '" + line + "'");
+      POSA_REQUIRE(
+          eq != std::string::npos && eq > 0,
+          path + ":" + std::to_string(number) + ": expected key = value, got '" + line + "'");
       std::string key = trim(line.substr(0, eq));
       std::string value = trim(line.substr(eq + 1));
-      if (value.size() >= 2 && (value.front() == '"' || value.front() == '\'') && value.back() == value.front())
+      if (value.size() >= 2 && (value.front() == '"' || value.front() == '\'') &&
+          value.back() == value.front())
         value = value.substr(1, value.size() - 2);
-      if (value.size() >= 2 && value.front() == '[' && value.back() == ']') value = value.substr(1, value.size() - 2);
+      if (value.size() >= 2 && value.front() == '[' && value.back() == ']')
+        value = value.substr(1, value.size() - 2);
       for (char& c : key)
         if (c == '_') c = '-';
       settings.push_back("--" + key);
@@ -72,7 +77,8 @@ std::vector<std::string> expand_config_file(int argc, char** argv) {
     args.erase(args.begin() + static_cast<long>(i), args.begin() + static_cast<long>(i + used));
     --i;
   }
-  if (!settings.empty() && !args.empty()) args.insert(args.begin() + 1, settings.begin(), settings.end());
+  if (!settings.empty() && !args.empty())
+    args.insert(args.begin() + 1, settings.begin(), settings.end());
   return args;
 }
 

@@ -43,7 +43,8 @@ int run_demo(const DemoOptions& opt) {
       for (Index j = 0; j < d; ++j) a(i, j) = task_rng.uniform();
     const MatrixD hk = a * a.transpose() / static_cast<double>(d) + 0.1 * MatrixD::Identity(d, d);
     for (Index i = 0; i < d; ++i)
-      for (Index j = 0; j < d; ++j) h(block[static_cast<size_t>(i)], block[static_cast<size_t>(j)]) = hk(i, j);
+      for (Index j = 0; j < d; ++j)
+        h(block[static_cast<size_t>(i)], block[static_cast<size_t>(j)]) = hk(i, j);
   }
   MatrixD w(m, obs_dim);
   for (Index i = 0; i < m; ++i)
@@ -61,8 +62,9 @@ int run_demo(const DemoOptions& opt) {
   Matrix obs(obs_dim, opt.batch), action, xi, logp, upstream(truth.num_blocks(), opt.batch);
   Vector grad(pi.num_params());
 
-  std::printf("posa demo: block-covariance Gaussian policy on a %d-dim quadratic bandit (%d blocks)\n",
-              m, truth.num_blocks());
+  std::printf(
+      "posa demo: block-covariance Gaussian policy on a %d-dim quadratic bandit (%d blocks)\n", m,
+      truth.num_blocks());
   std::printf("%10s %16s %12s\n", "iteration", "mean reward", "entropy");
   const auto start = std::chrono::steady_clock::now();
   double reward_mean = 0.0;
@@ -83,7 +85,8 @@ int run_demo(const DemoOptions& opt) {
     const double std_r = std::sqrt((reward.array() - reward_mean).square().mean()) + 1e-8;
     pi.log_prob_blocks(obs, action, logp, ws);
     for (Index b = 0; b < opt.batch; ++b)
-      upstream.col(b).setConstant(static_cast<Scalar>(-(reward[b] - reward_mean) / std_r / opt.batch));
+      upstream.col(b).setConstant(
+          static_cast<Scalar>(-(reward[b] - reward_mean) / std_r / opt.batch));
     grad.setZero();
     pi.backward(obs, ws, {.log_prob = &upstream}, grad.data());
     nn::clip_global_norm({&grad}, 0.5);
@@ -92,7 +95,8 @@ int run_demo(const DemoOptions& opt) {
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::steady_clock::now() - start).count();
   // The best achievable expected reward is 0 (mean on target, covariance -> 0).
-  std::printf("final mean reward %.4f after %d iterations (%.2f s)\n", reward_mean, opt.iterations, seconds);
+  std::printf("final mean reward %.4f after %d iterations (%.2f s)\n", reward_mean, opt.iterations,
+              seconds);
 
   io::Checkpoint ck;
   io::ByteWriter bytes;
@@ -113,10 +117,12 @@ int run_demo(const DemoOptions& opt) {
 
 void register_demo(CLI::App& app) {
   auto opt = std::make_shared<DemoOptions>();
-  CLI::App* sub = app.add_subcommand("demo", "Short tour: a Gaussian policy learns a quadratic bandit");
+  CLI::App* sub =
+      app.add_subcommand("demo", "Short tour: a Gaussian policy learns a quadratic bandit");
   sub->add_option("--act-dim", opt->act_dim, "Action dimensions (>= 2; two interleaved blocks)")
       ->check(CLI::Range(2, 64));
-  sub->add_option("--iterations", opt->iterations, "Policy-gradient iterations")->check(CLI::Range(10, 100000));
+  sub->add_option("--iterations", opt->iterations, "Policy-gradient iterations")
+      ->check(CLI::Range(10, 100000));
   sub->add_option("--batch", opt->batch, "Samples per iteration")->check(CLI::Range(2, 1 << 20));
   sub->add_option("--seed", opt->seed, "Random seed");
   sub->add_option("--lr", opt->lr, "Adam learning rate")->check(CLI::PositiveNumber);

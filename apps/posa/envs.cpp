@@ -13,8 +13,10 @@ int run_envs(bool json) {
   nlohmann::json out = nlohmann::json::array();
   for (const auto& info : env::list_envs()) {
     const auto e = env::make_env(info.id);
-    nlohmann::json row{{"id", info.id},           {"obs_dim", e->obs_dim()},
-                       {"act_dim", e->act_dim()}, {"horizon", e->horizon()},
+    nlohmann::json row{{"id", info.id},
+                       {"obs_dim", e->obs_dim()},
+                       {"act_dim", e->act_dim()},
+                       {"horizon", e->horizon()},
                        {"description", info.description}};
     if (!e->model_xml().empty()) row["model_xml"] = e->model_xml();
     if (auto p = e->true_partition()) row["true_partition"] = p->blocks();
@@ -27,14 +29,15 @@ int run_envs(bool json) {
   }
   std::printf("%-20s %7s %7s %8s  %s\n", "id", "obs", "act", "horizon", "description");
   for (const auto& row : out) {
-    std::printf("%-20s %7d %7d %8d  %s\n", row["id"].get<std::string>().c_str(), row["obs_dim"].get<int>(),
-                row["act_dim"].get<int>(), row["horizon"].get<int>(),
+    std::printf("%-20s %7d %7d %8d  %s\n", row["id"].get<std::string>().c_str(),
+                row["obs_dim"].get<int>(), row["act_dim"].get<int>(), row["horizon"].get<int>(),
                 row["description"].get<std::string>().c_str());
     if (row.contains("true_partition")) {
       std::string blocks;
       for (const auto& b : row["true_partition"]) {
         if (!blocks.empty()) blocks += '|';
-        for (size_t i = 0; i < b.size(); ++i) blocks += (i ? "," : "") + std::to_string(b[i].get<int>());
+        for (size_t i = 0; i < b.size(); ++i)
+          blocks += (i ? "," : "") + std::to_string(b[i].get<int>());
       }
       std::printf("%-20s %24s  true partition %s\n", "", "", blocks.c_str());
     }

@@ -72,16 +72,23 @@ int run_eval(const EvalOptions& opt) {
   }
   for (double r : returns) sq += (r - mean) * (r - mean) / n;
   if (opt.json) {
-    nlohmann::json j{{"run", opt.run},           {"env", cfg.env},     {"episodes", opt.episodes},
-                     {"deterministic", opt.deterministic}, {"mean", mean}, {"std", std::sqrt(sq)},
-                     {"min", lo},                {"max", hi},          {"returns", returns},
-                     {"lengths", lengths},       {"iteration", trainer->iteration()},
+    nlohmann::json j{{"run", opt.run},
+                     {"env", cfg.env},
+                     {"episodes", opt.episodes},
+                     {"deterministic", opt.deterministic},
+                     {"mean", mean},
+                     {"std", std::sqrt(sq)},
+                     {"min", lo},
+                     {"max", hi},
+                     {"returns", returns},
+                     {"lengths", lengths},
+                     {"iteration", trainer->iteration()},
                      {"total_steps", trainer->total_steps()}};
     std::printf("%s\n", j.dump(2).c_str());
   } else {
-    std::printf("%s after %ld steps, %d %s episodes: mean %.2f  std %.2f  min %.2f  max %.2f\n", cfg.env.c_str(),
-                trainer->total_steps(), opt.episodes, opt.deterministic ? "deterministic" : "stochastic", mean,
-                std::sqrt(sq), lo, hi);
+    std::printf("%s after %ld steps, %d %s episodes: mean %.2f  std %.2f  min %.2f  max %.2f\n",
+                cfg.env.c_str(), trainer->total_steps(), opt.episodes,
+                opt.deterministic ? "deterministic" : "stochastic", mean, std::sqrt(sq), lo, hi);
   }
   return 0;
 }
@@ -92,7 +99,9 @@ void register_eval(CLI::App& app) {
   auto opt = std::make_shared<EvalOptions>();
   CLI::App* sub = app.add_subcommand("eval", "Evaluate a saved policy");
   sub->add_option("--run", opt->run, "Run directory (holding checkpoint.posa)")->required();
-  sub->add_option("--episodes", opt->episodes, "Episodes")->check(CLI::Range(1, 100000))->capture_default_str();
+  sub->add_option("--episodes", opt->episodes, "Episodes")
+      ->check(CLI::Range(1, 100000))
+      ->capture_default_str();
   sub->add_flag("--deterministic", opt->deterministic, "Act with the policy mean");
   sub->add_flag("--json", opt->json, "Print JSON");
   sub->add_option("--seed", opt->seed, "Seed of the evaluation episodes")->capture_default_str();

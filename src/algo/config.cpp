@@ -6,25 +6,19 @@
 
 namespace posa::algo {
 
-#define POSA_CONFIG_FIELDS(X)                                                                    \
-  X(env)                                                                                         \
-  X(env_args)                                                                                    \
-  X(estimator)                                                                                   \
-  X(seed)                                                                                        \
-  X(total_steps)                                                                                 \
-  X(num_envs)                                                                                    \
-  X(threads)                                                                                     \
-  X(checkpoint_every)                                                                            \
-  X(ranks)                                                                                       \
-  X(steps_per_iteration) X(epochs) X(minibatches) X(learning_rate) X(anneal_lr) X(gamma)         \
-      X(gae_lambda) X(clip) X(clip_value) X(value_coef) X(entropy_coef) X(max_grad_norm)         \
-          X(adam_epsilon) X(normalize_obs) X(scale_reward) X(obs_clip) X(reward_clip)            \
-              X(policy_hidden) X(value_hidden) X(activation) X(init_log_std) X(subspaces)        \
-                  X(baseline) X(covariance) X(critic_hidden) X(critic_fm) X(critic_epochs)       \
-                      X(critic_minibatches) X(critic_lr) X(critic_weight_decay) X(critic_replay) \
-                          X(critic_holdout) X(critic_shrink) X(partition_method)                 \
-                              X(partition_auto_rule) X(partition_tau) X(partition_smoothing)     \
-                                  X(partition_warmup) X(partition_patience) X(partition_statistic)
+// clang-format off
+#define POSA_CONFIG_FIELDS(X) \
+  X(env) X(env_args) X(estimator) X(seed) X(total_steps) X(num_envs) X(threads) \
+  X(checkpoint_every) X(ranks) X(steps_per_iteration) X(epochs) X(minibatches) \
+  X(learning_rate) X(anneal_lr) X(gamma) X(gae_lambda) X(clip) X(clip_value) X(value_coef) \
+  X(entropy_coef) X(max_grad_norm) X(adam_epsilon) X(normalize_obs) X(scale_reward) \
+  X(obs_clip) X(reward_clip) X(policy_hidden) X(value_hidden) X(activation) X(init_log_std) \
+  X(subspaces) X(baseline) X(covariance) X(critic_hidden) X(critic_fm) X(critic_epochs) \
+  X(critic_minibatches) X(critic_lr) X(critic_weight_decay) X(critic_replay) \
+  X(critic_holdout) X(critic_shrink) X(partition_method) X(partition_auto_rule) \
+  X(partition_tau) X(partition_smoothing) X(partition_warmup) X(partition_patience) \
+  X(partition_statistic)
+// clang-format on
 
 long TrainConfig::num_iterations() const {
   const long per = global_batch_size();

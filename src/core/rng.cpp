@@ -13,7 +13,9 @@ std::uint64_t splitmix64(std::uint64_t& x) {
   return z ^ (z >> 31);
 }
 
-constexpr std::uint64_t rotl(std::uint64_t x, int k) { return (x << k) | (x >> (64 - k)); }
+constexpr std::uint64_t rotl(std::uint64_t x, int k) {
+  return (x << k) | (x >> (64 - k));
+}
 
 __extension__ using u128 = unsigned __int128;
 
@@ -23,7 +25,8 @@ Rng::Rng(std::uint64_t seed, std::uint64_t stream) : seed_(seed) {
   // Mix seed and stream through two SplitMix64 chains so that nearby seeds
   // and nearby streams give unrelated states.
   std::uint64_t a = seed;
-  std::uint64_t key = splitmix64(a) ^ rotl(stream * 0xD1B54A32D192ED03ULL + 0x8CB92BA72F3D8DD7ULL, 17);
+  std::uint64_t key =
+      splitmix64(a) ^ rotl(stream * 0xD1B54A32D192ED03ULL + 0x8CB92BA72F3D8DD7ULL, 17);
   std::uint64_t b = key;
   for (auto& word : s_) word = splitmix64(b);
   if ((s_[0] | s_[1] | s_[2] | s_[3]) == 0) s_[0] = 1;  // the all-zero state is a fixed point
@@ -41,7 +44,9 @@ std::uint64_t Rng::next_u64() {
   return result;
 }
 
-double Rng::uniform() { return static_cast<double>(next_u64() >> 11) * 0x1.0p-53; }
+double Rng::uniform() {
+  return static_cast<double>(next_u64() >> 11) * 0x1.0p-53;
+}
 
 std::uint64_t Rng::below(std::uint64_t n) {
   // Lemire's nearly-divisionless rejection method.
@@ -72,7 +77,9 @@ double Rng::normal() {
   return radius * std::cos(angle);
 }
 
-Rng::State Rng::state() const { return State{s_, seed_, spare_normal_, has_spare_}; }
+Rng::State Rng::state() const {
+  return State{s_, seed_, spare_normal_, has_spare_};
+}
 
 void Rng::set_state(const State& state) {
   s_ = state.s;

@@ -43,7 +43,9 @@ CompositeEnv::CompositeEnv(std::vector<std::unique_ptr<Env>> copies)
   clipped_ = VectorD::Zero(act_dim_);
 }
 
-std::string CompositeEnv::id() const { return std::to_string(copies_.size()) + "x-" + copies_.front()->id(); }
+std::string CompositeEnv::id() const {
+  return std::to_string(copies_.size()) + "x-" + copies_.front()->id();
+}
 
 void CompositeEnv::reset(std::uint64_t seed, std::span<double> obs) {
   Rng seeds(seed, 0xC0);

@@ -36,18 +36,21 @@ std::string split_options(const std::string& id, EnvArgs& args) {
 void parse_env_arg(const std::string& text, EnvArgs& args) {
   const auto eq = text.find('=');
   POSA_REQUIRE(eq != std::string::npos && eq > 0,
-          "environment option '" + text + "' must have the form key=value");
+               "environment option '" + text + "' must have the form key=value");
   args[text.substr(0, eq)] = text.substr(eq + 1);
 }
 
 std::vector<EnvInfo> list_envs() {
   std::vector<EnvInfo> out;
-  for (const auto& id : locomotion_ids()) out.push_back({id, "MuJoCo locomotion (Gymnasium v4 semantics)", ""});
+  for (const auto& id : locomotion_ids())
+    out.push_back({id, "MuJoCo locomotion (Gymnasium v4 semantics)", ""});
   for (const char* id : {"2x-Hopper-v4", "3x-Hopper-v4", "2x-Walker2d-v4", "2x-Ant-v4"})
-    out.push_back({id, "composite: independent copies side by side, one action block per copy", ""});
-  for (const char* id : {"Quadratic-m4-k2", "Quadratic-m6-k2", "Quadratic-m10-k2", "Quadratic-m20-k4",
-                         "Quadratic-m40-k8"})
-    out.push_back({id, "synthetic quadratic task with K hidden action blocks", quadratic_options_help()});
+    out.push_back(
+        {id, "composite: independent copies side by side, one action block per copy", ""});
+  for (const char* id : {"Quadratic-m4-k2", "Quadratic-m6-k2", "Quadratic-m10-k2",
+                         "Quadratic-m20-k4", "Quadratic-m40-k8"})
+    out.push_back(
+        {id, "synthetic quadratic task with K hidden action blocks", quadratic_options_help()});
   return out;
 }
 
@@ -60,13 +63,15 @@ std::unique_ptr<Env> make_env(const std::string& full_id, const EnvArgs& extra) 
   std::smatch match;
   if (std::regex_match(id, match, composite)) {
     const int n = std::stoi(match[1].str().substr(0, 3));
-    POSA_REQUIRE(n >= 1 && n <= kMaxCopies, "composite '" + id + "': the number of copies must be 1.." +
-                                           std::to_string(kMaxCopies));
+    POSA_REQUIRE(
+        n >= 1 && n <= kMaxCopies,
+        "composite '" + id + "': the number of copies must be 1.." + std::to_string(kMaxCopies));
     std::vector<std::unique_ptr<Env>> copies;
     for (int i = 0; i < n; ++i) copies.push_back(make_env(match[2].str(), args));
     return std::make_unique<CompositeEnv>(std::move(copies));
   }
-  if (id.rfind("Quadratic-", 0) == 0) return std::make_unique<QuadraticEnv>(parse_quadratic(id, args));
+  if (id.rfind("Quadratic-", 0) == 0)
+    return std::make_unique<QuadraticEnv>(parse_quadratic(id, args));
   if (auto env = make_locomotion(id)) {
     if (!args.empty()) throw Error(id + " takes no options (got '" + args.begin()->first + "')");
     return env;

@@ -17,7 +17,9 @@ constexpr char kMagic[8] = {'P', 'O', 'S', 'A', 'C', 'K', 'P', 'T'};
 constexpr std::size_t kHeaderSize = 8 + 4 + 8;
 constexpr std::size_t kTrailerSize = 8;
 
-std::string errno_text() { return std::strerror(errno); }
+std::string errno_text() {
+  return std::strerror(errno);
+}
 
 }  // namespace
 
@@ -34,7 +36,9 @@ void Checkpoint::set(const std::string& name, std::vector<std::uint8_t> data) {
   sections_[name] = std::move(data);
 }
 
-bool Checkpoint::has(const std::string& name) const { return sections_.count(name) != 0; }
+bool Checkpoint::has(const std::string& name) const {
+  return sections_.count(name) != 0;
+}
 
 const std::vector<std::uint8_t>& Checkpoint::get(const std::string& name) const {
   auto it = sections_.find(name);
@@ -63,24 +67,25 @@ std::vector<std::uint8_t> Checkpoint::encode() const {
 }
 
 Checkpoint Checkpoint::decode(const std::vector<std::uint8_t>& file, const std::string& source) {
-  POSA_REQUIRE(file.size() >= kHeaderSize + kTrailerSize,
-          source + " is not a posa checkpoint (too short: " + std::to_string(file.size()) + " bytes)");
+  POSA_REQUIRE(
+      file.size() >= kHeaderSize + kTrailerSize,
+      source + " is not a posa checkpoint (too short: " + std::to_string(file.size()) + " bytes)");
   POSA_REQUIRE(std::memcmp(file.data(), kMagic, sizeof kMagic) == 0,
-          source + " is not a posa checkpoint (bad magic)");
+               source + " is not a posa checkpoint (bad magic)");
   ByteReader header(file.data() + 8, kHeaderSize - 8, source);
   const auto version = header.get<std::uint32_t>();
-  POSA_REQUIRE(version == kCheckpointVersion, source + " has checkpoint format version " +
-                                             std::to_string(version) + "; this posa reads version " +
-                                             std::to_string(kCheckpointVersion));
+  POSA_REQUIRE(version == kCheckpointVersion,
+               source + " has checkpoint format version " + std::to_string(version) +
+                   "; this posa reads version " + std::to_string(kCheckpointVersion));
   const auto payload_size = header.get<std::uint64_t>();
   POSA_REQUIRE(payload_size == file.size() - kHeaderSize - kTrailerSize,
-          source + " is truncated or has trailing data (payload size " +
-              std::to_string(payload_size) + " does not match the file size " +
-              std::to_string(file.size()) + ")");
+               source + " is truncated or has trailing data (payload size " +
+                   std::to_string(payload_size) + " does not match the file size " +
+                   std::to_string(file.size()) + ")");
   const std::uint8_t* payload = file.data() + kHeaderSize;
   ByteReader trailer(payload + payload_size, kTrailerSize, source);
   POSA_REQUIRE(trailer.get<std::uint64_t>() == fnv1a64(payload, payload_size),
-          source + " is corrupted (checksum mismatch)");
+               source + " is corrupted (checksum mismatch)");
 
   ByteReader in(payload, payload_size, source);
   Checkpoint ck;
@@ -93,7 +98,9 @@ Checkpoint Checkpoint::decode(const std::vector<std::uint8_t>& file, const std::
   return ck;
 }
 
-void Checkpoint::write(const std::filesystem::path& path) const { write_file_atomic(path, encode()); }
+void Checkpoint::write(const std::filesystem::path& path) const {
+  write_file_atomic(path, encode());
+}
 
 Checkpoint Checkpoint::read(const std::filesystem::path& path) {
   return decode(read_file(path), path.string());
@@ -129,7 +136,8 @@ void write_file_atomic(const std::filesystem::path& path, const std::vector<std:
     throw Error("cannot rename " + tmp.string() + " to " + path.string() + ": " + err);
   }
   // The rename is durable only once the directory entry is on disk too.
-  const std::filesystem::path dir = path.has_parent_path() ? path.parent_path() : std::filesystem::path(".");
+  const std::filesystem::path dir =
+      path.has_parent_path() ? path.parent_path() : std::filesystem::path(".");
   const int dir_fd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
   if (dir_fd >= 0) {
     ::fsync(dir_fd);
@@ -140,7 +148,8 @@ void write_file_atomic(const std::filesystem::path& path, const std::vector<std:
 std::vector<std::uint8_t> read_file(const std::filesystem::path& path) {
   std::ifstream in(path, std::ios::binary);
   POSA_REQUIRE(static_cast<bool>(in), "cannot open " + path.string() + ": " + errno_text());
-  std::vector<std::uint8_t> bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  std::vector<std::uint8_t> bytes((std::istreambuf_iterator<char>(in)),
+                                  std::istreambuf_iterator<char>());
   POSA_REQUIRE(!in.bad(), "cannot read " + path.string());
   return bytes;
 }

@@ -14,12 +14,15 @@ Activation parse_activation(const std::string& name) {
   throw Error("unknown activation '" + name + "' (allowed: tanh, relu)");
 }
 
-const char* activation_name(Activation a) { return a == Activation::kTanh ? "tanh" : "relu"; }
+const char* activation_name(Activation a) {
+  return a == Activation::kTanh ? "tanh" : "relu";
+}
 
 template <class T>
 MlpT<T>::MlpT(Index input_size, std::vector<Index> hidden, Index output_size, Activation activation)
     : activation_(activation) {
-  POSA_REQUIRE(input_size > 0 && output_size > 0, "network input and output sizes must be positive");
+  POSA_REQUIRE(input_size > 0 && output_size > 0,
+               "network input and output sizes must be positive");
   sizes_.push_back(input_size);
   for (Index h : hidden) {
     POSA_REQUIRE(h > 0, "hidden layer sizes must be positive, got " + std::to_string(h));
@@ -61,9 +64,10 @@ void MlpT<T>::init_orthogonal(T* params, Rng& rng, T hidden_gain, T output_gain)
 }
 
 template <class T>
-const typename MlpT<T>::Mat& MlpT<T>::forward(const T* params, const Eigen::Ref<const Mat>& x, Cache& cache) const {
+const typename MlpT<T>::Mat& MlpT<T>::forward(const T* params, const Eigen::Ref<const Mat>& x,
+                                              Cache& cache) const {
   POSA_REQUIRE(x.rows() == input_size(), "network input has " + std::to_string(x.rows()) +
-                                        " rows, expected " + std::to_string(input_size()));
+                                             " rows, expected " + std::to_string(input_size()));
   const auto layers = static_cast<size_t>(num_layers());
   cache.out.resize(layers);
   cache.delta.resize(layers);
@@ -89,12 +93,13 @@ const typename MlpT<T>::Mat& MlpT<T>::forward(const T* params, const Eigen::Ref<
 
 template <class T>
 void MlpT<T>::backward(const T* params, const Eigen::Ref<const Mat>& x, Cache& cache,
-                       const Eigen::Ref<const Mat>& grad_out, T* grad_params, Mat* grad_input) const {
+                       const Eigen::Ref<const Mat>& grad_out, T* grad_params,
+                       Mat* grad_input) const {
   const auto layers = static_cast<size_t>(num_layers());
   POSA_REQUIRE(cache.out.size() == layers && cache.out.back().cols() == x.cols(),
-          "backward called without a matching forward pass");
+               "backward called without a matching forward pass");
   POSA_REQUIRE(grad_out.rows() == output_size() && grad_out.cols() == x.cols(),
-          "output gradient has the wrong shape");
+               "output gradient has the wrong shape");
   for (size_t l = layers; l-- > 0;) {
     const auto li = static_cast<Index>(l);
     Mat& delta = cache.delta[l];
@@ -139,14 +144,15 @@ template <class T>
 void MlpT<T>::load(io::ByteReader& in, T* params) const {
   const auto n = in.get<std::uint64_t>();
   POSA_REQUIRE(n == sizes_.size(), in.what() + ": network has " + std::to_string(n) +
-                                  " layer sizes, expected " + std::to_string(sizes_.size()));
+                                       " layer sizes, expected " + std::to_string(sizes_.size()));
   for (Index s : sizes_) {
     const auto got = in.get<std::int64_t>();
-    POSA_REQUIRE(got == s, in.what() + ": network layer size " + std::to_string(got) + ", expected " +
-                          std::to_string(s));
+    POSA_REQUIRE(got == s, in.what() + ": network layer size " + std::to_string(got) +
+                               ", expected " + std::to_string(s));
   }
   const auto act = in.get<std::int32_t>();
-  POSA_REQUIRE(act == static_cast<std::int32_t>(activation_), in.what() + ": network activation differs");
+  POSA_REQUIRE(act == static_cast<std::int32_t>(activation_),
+               in.what() + ": network activation differs");
   Eigen::Map<Vec>(params, num_params_) = in.get_matrix<T>(num_params_, 1, "network parameters");
 }
 

@@ -12,21 +12,21 @@ namespace posa {
 
 Partition::Partition(int num_dims, std::vector<std::vector<int>> blocks) : num_dims_(num_dims) {
   POSA_REQUIRE(num_dims > 0,
-          "a partition needs at least one dimension, got " + std::to_string(num_dims));
+               "a partition needs at least one dimension, got " + std::to_string(num_dims));
   block_of_.assign(static_cast<size_t>(num_dims), -1);
   for (size_t k = 0; k < blocks.size(); ++k) {
     POSA_REQUIRE(!blocks[k].empty(), "partition block " + std::to_string(k) + " is empty");
     for (int d : blocks[k]) {
-      POSA_REQUIRE(d >= 0 && d < num_dims, "partition dim " + std::to_string(d) + " is outside 0.." +
-                                          std::to_string(num_dims - 1));
+      POSA_REQUIRE(d >= 0 && d < num_dims, "partition dim " + std::to_string(d) +
+                                               " is outside 0.." + std::to_string(num_dims - 1));
       POSA_REQUIRE(block_of_[static_cast<size_t>(d)] < 0,
-              "partition dim " + std::to_string(d) + " appears more than once");
+                   "partition dim " + std::to_string(d) + " appears more than once");
       block_of_[static_cast<size_t>(d)] = static_cast<int>(k);
     }
   }
   for (int d = 0; d < num_dims; ++d) {
     POSA_REQUIRE(block_of_[static_cast<size_t>(d)] >= 0,
-            "partition does not cover dim " + std::to_string(d));
+                 "partition does not cover dim " + std::to_string(d));
   }
   for (auto& b : blocks) std::sort(b.begin(), b.end());
   std::sort(blocks.begin(), blocks.end(), [](const auto& a, const auto& b) { return a[0] < b[0]; });
@@ -92,7 +92,7 @@ Partition Partition::parse(int num_dims, const std::string& text) {
           used = 0;
         }
         POSA_REQUIRE(used > 0 && used == dim_text.size(),
-                "partition '" + text + "': '" + dim_text + "' is not a dimension index");
+                     "partition '" + text + "': '" + dim_text + "' is not a dimension index");
         block.push_back(d);
       }
     }

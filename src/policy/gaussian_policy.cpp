@@ -19,7 +19,9 @@ Covariance parse_covariance(const std::string& name) {
   throw Error("unknown covariance '" + name + "' (allowed: diag, block)");
 }
 
-const char* covariance_name(Covariance c) { return c == Covariance::kDiag ? "diag" : "block"; }
+const char* covariance_name(Covariance c) {
+  return c == Covariance::kDiag ? "diag" : "block";
+}
 
 template <class T>
 GaussianPolicyT<T>::GaussianPolicyT(const GaussianPolicyConfig& config, Partition partition)
@@ -27,8 +29,8 @@ GaussianPolicyT<T>::GaussianPolicyT(const GaussianPolicyConfig& config, Partitio
       partition_(std::move(partition)),
       net_(config.obs_dim, config.hidden, config.act_dim, config.activation) {
   POSA_REQUIRE(partition_.num_dims() == config.act_dim,
-          "policy partition covers " + std::to_string(partition_.num_dims()) +
-              " dims but the action has " + std::to_string(config.act_dim));
+               "policy partition covers " + std::to_string(partition_.num_dims()) +
+                   " dims but the action has " + std::to_string(config.act_dim));
   params_ = Vec::Zero(net_.num_params() + config.act_dim * config.act_dim);
   update_free_mask();
 }
@@ -64,10 +66,9 @@ void GaussianPolicyT<T>::init(Rng& rng) {
 
 template <class T>
 void GaussianPolicyT<T>::set_partition(const Partition& partition) {
-  POSA_REQUIRE(partition.num_dims() == act_dim(), "new partition covers " +
-                                                 std::to_string(partition.num_dims()) +
-                                                 " dims but the action has " +
-                                                 std::to_string(act_dim()));
+  POSA_REQUIRE(partition.num_dims() == act_dim(),
+               "new partition covers " + std::to_string(partition.num_dims()) +
+                   " dims but the action has " + std::to_string(act_dim()));
   // Remap L, not C: an off-diagonal C entry that was not free under the old
   // partition is not part of L (L_ij = 0 there) even if it holds a stale
   // value (e.g. left by optimiser momentum after an earlier split), so it
@@ -99,9 +100,9 @@ typename GaussianPolicyT<T>::Mat GaussianPolicyT<T>::factor() const {
 
 template <class T>
 const typename GaussianPolicyT<T>::Mat& GaussianPolicyT<T>::mean(const Eigen::Ref<const Mat>& obs,
-                                                                   Workspace& ws) const {
+                                                                 Workspace& ws) const {
   POSA_REQUIRE(obs.rows() == obs_dim(), "policy observation has " + std::to_string(obs.rows()) +
-                                       " rows, expected " + std::to_string(obs_dim()));
+                                            " rows, expected " + std::to_string(obs_dim()));
   ws.mean = net_.forward(params_.data(), obs, ws.net);
   return ws.mean;
 }
@@ -124,9 +125,9 @@ void GaussianPolicyT<T>::log_prob_blocks(const Eigen::Ref<const Mat>& obs,
                                          const Eigen::Ref<const Mat>& action, Mat& out,
                                          Workspace& ws) const {
   POSA_REQUIRE(action.rows() == act_dim() && action.cols() == obs.cols(),
-          "policy action batch has shape " + std::to_string(action.rows()) + "x" +
-              std::to_string(action.cols()) + ", expected " + std::to_string(act_dim()) + "x" +
-              std::to_string(obs.cols()));
+               "policy action batch has shape " + std::to_string(action.rows()) + "x" +
+                   std::to_string(action.cols()) + ", expected " + std::to_string(act_dim()) + "x" +
+                   std::to_string(obs.cols()));
   mean(obs, ws);
   factor(ws.factor);
   ws.z = action - ws.mean;
@@ -150,8 +151,9 @@ void GaussianPolicyT<T>::log_prob_blocks(const Eigen::Ref<const Mat>& obs,
 }
 
 template <class T>
-void GaussianPolicyT<T>::log_prob(const Eigen::Ref<const Mat>& obs, const Eigen::Ref<const Mat>& action,
-                                  RowVec& out, Workspace& ws) const {
+void GaussianPolicyT<T>::log_prob(const Eigen::Ref<const Mat>& obs,
+                                  const Eigen::Ref<const Mat>& action, RowVec& out,
+                                  Workspace& ws) const {
   Mat blocks;
   log_prob_blocks(obs, action, blocks, ws);
   out = blocks.colwise().sum();
@@ -164,8 +166,8 @@ T GaussianPolicyT<T>::entropy() const {
 }
 
 template <class T>
-void GaussianPolicyT<T>::backward(const Eigen::Ref<const Mat>& obs, Workspace& ws, const Upstream& up,
-                                  T* grad) const {
+void GaussianPolicyT<T>::backward(const Eigen::Ref<const Mat>& obs, Workspace& ws,
+                                  const Upstream& up, T* grad) const {
   const Index m = act_dim();
   const Index batch = obs.cols();
   POSA_REQUIRE(ws.mean.cols() == batch, "policy backward called without a matching forward pass");
@@ -174,7 +176,7 @@ void GaussianPolicyT<T>::backward(const Eigen::Ref<const Mat>& obs, Workspace& w
   Eigen::Map<Mat> grad_c(grad + net_.num_params(), m, m);
   if (up.log_prob != nullptr) {
     POSA_REQUIRE(up.log_prob->rows() == partition_.num_blocks() && up.log_prob->cols() == batch,
-            "log-probability gradient must be K x batch");
+                 "log-probability gradient must be K x batch");
     POSA_REQUIRE(ws.z.cols() == batch, "policy backward needs the preceding log_prob_blocks()");
     // With g_ib = upstream of dim i's block: dJ/dz = -g o z, so
     // dJ/dmu = u := L^{-T} (g o z) and dJ/dL = u z^T; the log-determinant
@@ -192,8 +194,8 @@ void GaussianPolicyT<T>::backward(const Eigen::Ref<const Mat>& obs, Workspace& w
   if (up.reparam != nullptr) {
     POSA_REQUIRE(up.xi != nullptr, "policy backward: a reparameterised gradient needs xi");
     POSA_REQUIRE(up.reparam->rows() == m && up.reparam->cols() == batch && up.xi->rows() == m &&
-                up.xi->cols() == batch,
-            "reparameterised gradient and xi must be act_dim x batch");
+                     up.xi->cols() == batch,
+                 "reparameterised gradient and xi must be act_dim x batch");
     ws.grad_mean += *up.reparam;
     ws.grad_l.noalias() += *up.reparam * up.xi->transpose();
   }
@@ -206,9 +208,10 @@ void GaussianPolicyT<T>::backward(const Eigen::Ref<const Mat>& obs, Workspace& w
 }
 
 template <class T>
-void GaussianPolicyT<T>::kl(const Eigen::Ref<const Mat>& mean_old, const Eigen::Ref<const Mat>& factor_old,
-                            const Eigen::Ref<const Mat>& mean_new, const Eigen::Ref<const Mat>& factor_new,
-                            RowVec& out) {
+void GaussianPolicyT<T>::kl(const Eigen::Ref<const Mat>& mean_old,
+                            const Eigen::Ref<const Mat>& factor_old,
+                            const Eigen::Ref<const Mat>& mean_new,
+                            const Eigen::Ref<const Mat>& factor_new, RowVec& out) {
   const Index m = mean_old.rows();
   const auto ln = factor_new.template triangularView<Eigen::Lower>();
   // tr(Sigma_new^{-1} Sigma_old) = ||L_new^{-1} L_old||_F^2
@@ -219,8 +222,9 @@ void GaussianPolicyT<T>::kl(const Eigen::Ref<const Mat>& mean_old, const Eigen::
   for (Index i = 0; i < m; ++i) log_det_ratio += std::log(factor_new(i, i) / factor_old(i, i));
   Mat diff = mean_new - mean_old;
   ln.solveInPlace(diff);
-  out = (T(0.5) * (diff.colwise().squaredNorm().array() + trace - static_cast<T>(m)) + log_det_ratio)
-            .matrix();
+  out =
+      (T(0.5) * (diff.colwise().squaredNorm().array() + trace - static_cast<T>(m)) + log_det_ratio)
+          .matrix();
 }
 
 template <class T>
@@ -238,12 +242,12 @@ void GaussianPolicyT<T>::load(io::ByteReader& in) {
   const auto obs = in.get<std::int64_t>();
   const auto act = in.get<std::int64_t>();
   POSA_REQUIRE(obs == obs_dim() && act == act_dim(),
-          in.what() + ": policy sizes " + std::to_string(obs) + "/" + std::to_string(act) +
-              " differ from " + std::to_string(obs_dim()) + "/" + std::to_string(act_dim()));
+               in.what() + ": policy sizes " + std::to_string(obs) + "/" + std::to_string(act) +
+                   " differ from " + std::to_string(obs_dim()) + "/" + std::to_string(act_dim()));
   const std::string cov = in.get_string();
   POSA_REQUIRE(cov == covariance_name(config_.covariance),
-          in.what() + ": policy covariance '" + cov + "' differs from '" +
-              covariance_name(config_.covariance) + "'");
+               in.what() + ": policy covariance '" + cov + "' differs from '" +
+                   covariance_name(config_.covariance) + "'");
   Partition partition = Partition::parse(static_cast<int>(act), in.get_string());
   Vec params = params_;
   net_.load(in, params.data());

@@ -139,8 +139,8 @@ TEST(MpiCli, GoldenRunsReproduceTheirProgressFiles) {
   ASSERT_FALSE(cases.empty());
   for (const auto& c : cases) {
     const auto dir = fresh_dir("mpi-golden-" + c.name);
-    const auto run =
-        run_shell(mpirun(c.ranks) + " train " + c.args + " --quiet --out " + shell_quote(dir.string()));
+    const auto run = run_shell(mpirun(c.ranks) + " train " + c.args + " --quiet --out " +
+                               shell_quote(dir.string()));
     ASSERT_EQ(run.exit_code, 0) << run.output;
     const auto golden = testing::golden_dir() / (c.name + ".csv");
     if (testing::golden_write_mode()) {

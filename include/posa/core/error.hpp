@@ -17,11 +17,9 @@ class Error : public std::runtime_error {
 // Throws posa::Error with `message` unless `condition` holds. A macro so
 // that the message is only built when the check fails: checks sit in hot
 // paths (every step, every forward pass) that must not allocate.
-#define POSA_REQUIRE(condition, message)                  \
-  do {                                                    \
-    if (!(condition)) throw ::posa::Error(message);       \
+#define POSA_REQUIRE(condition, message)            \
+  do {                                              \
+    if (!(condition)) throw ::posa::Error(message); \
   } while (false)
 
-namespace posa {
-
-}  // namespace posa
+namespace posa {}  // namespace posa

@@ -19,10 +19,8 @@ namespace posa::io {
 class ByteWriter {
  public:
   template <class T>
-    requires std::is_arithmetic_v<T>
-  void put(T value) {
-    append(&value, sizeof(T));
-  }
+  requires std::is_arithmetic_v<T>
+  void put(T value) { append(&value, sizeof(T)); }
   void put_string(std::string_view s) {
     put<std::uint64_t>(s.size());
     append(s.data(), s.size());
@@ -64,8 +62,7 @@ class ByteReader {
   explicit ByteReader(std::vector<std::uint8_t>&&) = delete;
 
   template <class T>
-    requires std::is_arithmetic_v<T>
-  T get() {
+  requires std::is_arithmetic_v<T> T get() {
     T value;
     copy_out(&value, sizeof(T));
     return value;
@@ -104,9 +101,9 @@ class ByteReader {
   MatrixT<T> get_matrix(Index rows, Index cols, const std::string& name) {
     MatrixT<T> m = get_matrix<T>();
     POSA_REQUIRE(m.rows() == rows && m.cols() == cols,
-            what_ + ": '" + name + "' has shape " + std::to_string(m.rows()) + "x" +
-                std::to_string(m.cols()) + ", expected " + std::to_string(rows) + "x" +
-                std::to_string(cols));
+                 what_ + ": '" + name + "' has shape " + std::to_string(m.rows()) + "x" +
+                     std::to_string(m.cols()) + ", expected " + std::to_string(rows) + "x" +
+                     std::to_string(cols));
     return m;
   }
 
@@ -114,12 +111,14 @@ class ByteReader {
   [[nodiscard]] const std::string& what() const { return what_; }
   // Errors unless everything has been read (trailing bytes mean a mismatch).
   void expect_end() const {
-    POSA_REQUIRE(pos_ == size_, what_ + " has " + std::to_string(size_ - pos_) + " unexpected trailing bytes");
+    POSA_REQUIRE(pos_ == size_,
+                 what_ + " has " + std::to_string(size_ - pos_) + " unexpected trailing bytes");
   }
 
  private:
   std::size_t checked_count(std::uint64_t n, std::size_t elem) const {
-    POSA_REQUIRE(n <= remaining() / elem, what_ + " is truncated or corrupted (a length exceeds the data)");
+    POSA_REQUIRE(n <= remaining() / elem,
+                 what_ + " is truncated or corrupted (a length exceeds the data)");
     return static_cast<std::size_t>(n);
   }
   void copy_out(void* dst, std::size_t n) {

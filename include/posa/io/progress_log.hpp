@@ -15,7 +15,8 @@ class ProgressLog {
   // the existing rows whose first column (the iteration) is at most
   // `resume_after` and appends after them (rows a crashed run wrote after
   // its last checkpoint are dropped, since they will be produced again).
-  ProgressLog(const std::filesystem::path& path, std::vector<std::string> columns, long resume_after = -1);
+  ProgressLog(const std::filesystem::path& path, std::vector<std::string> columns,
+              long resume_after = -1);
   ~ProgressLog();
   ProgressLog(const ProgressLog&) = delete;
   ProgressLog& operator=(const ProgressLog&) = delete;

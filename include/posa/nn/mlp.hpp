@@ -39,7 +39,8 @@ class MlpT {
   // Intermediate results of one forward pass, kept for backward. Reusing one
   // Cache for batches of the same size allocates nothing after the first.
   struct Cache {
-    std::vector<Mat> out;    // out[l]: output of layer l (post-activation; last is the network output)
+    std::vector<Mat>
+        out;  // out[l]: output of layer l (post-activation; last is the network output)
     std::vector<Mat> delta;  // scratch for backward
   };
 

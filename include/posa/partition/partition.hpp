@@ -25,7 +25,9 @@ class Partition {
 
   [[nodiscard]] int num_dims() const { return num_dims_; }
   [[nodiscard]] int num_blocks() const { return static_cast<int>(blocks_.size()); }
-  [[nodiscard]] const std::vector<int>& block(int k) const { return blocks_[static_cast<size_t>(k)]; }
+  [[nodiscard]] const std::vector<int>& block(int k) const {
+    return blocks_[static_cast<size_t>(k)];
+  }
   [[nodiscard]] const std::vector<std::vector<int>>& blocks() const { return blocks_; }
   // Block index of dim i.
   [[nodiscard]] int block_of(int dim) const { return block_of_[static_cast<size_t>(dim)]; }

@@ -99,12 +99,13 @@ class GaussianPolicyT {
   const Mat& mean(const Eigen::Ref<const Mat>& obs, Workspace& ws) const;
 
   // a = mu(s) + L xi with xi ~ N(0, I) drawn from rng column by column.
-  void sample(const Eigen::Ref<const Mat>& obs, Rng& rng, Mat& action, Mat& xi, Workspace& ws) const;
+  void sample(const Eigen::Ref<const Mat>& obs, Rng& rng, Mat& action, Mat& xi,
+              Workspace& ws) const;
 
   // Per-block log-densities, K x batch (row k: log pi_k(a_{B_k}|s)). Keeps
   // the intermediate results in ws for backward().
-  void log_prob_blocks(const Eigen::Ref<const Mat>& obs, const Eigen::Ref<const Mat>& action, Mat& out,
-                       Workspace& ws) const;
+  void log_prob_blocks(const Eigen::Ref<const Mat>& obs, const Eigen::Ref<const Mat>& action,
+                       Mat& out, Workspace& ws) const;
   // Joint log-density (1 x batch), the column sums of log_prob_blocks.
   void log_prob(const Eigen::Ref<const Mat>& obs, const Eigen::Ref<const Mat>& action, RowVec& out,
                 Workspace& ws) const;

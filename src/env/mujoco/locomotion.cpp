@@ -13,15 +13,21 @@
 namespace posa::env {
 namespace {
 
-double squared_norm(const VectorD& v) { return v.squaredNorm(); }
+double squared_norm(const VectorD& v) {
+  return v.squaredNorm();
+}
 
-void copy(const mjtNum* src, int n, std::span<double>::iterator& out) { out = std::copy(src, src + n, out); }
+void copy(const mjtNum* src, int n, std::span<double>::iterator& out) {
+  out = std::copy(src, src + n, out);
+}
 
 void copy_clipped(const mjtNum* src, int n, double bound, std::span<double>::iterator& out) {
   for (int i = 0; i < n; ++i) *out++ = std::clamp(src[i], -bound, bound);
 }
 
-bool inside(double v, double lo, double hi) { return lo < v && v < hi; }
+bool inside(double v, double lo, double hi) {
+  return lo < v && v < hi;
+}
 
 }  // namespace
 
@@ -43,7 +49,9 @@ void HopperEnv::observe(std::span<double> obs) const {
   copy_clipped(data()->qvel, model()->nv, 10.0, out);
 }
 
-double HopperEnv::progress_marker() const { return data()->qpos[0]; }
+double HopperEnv::progress_marker() const {
+  return data()->qpos[0];
+}
 
 bool HopperEnv::is_healthy() const {
   const mjtNum* q = data()->qpos;
@@ -60,7 +68,8 @@ LocomotionTerms HopperEnv::terms(double before, const VectorD& ctrl) const {
 
 // --- Walker2d-v4 -----------------------------------------------------------
 
-Walker2dEnv::Walker2dEnv() : LocomotionEnv({"Walker2d-v4", "walker2d.xml", 4, 5e-3, false, 17, 1000}) {}
+Walker2dEnv::Walker2dEnv()
+    : LocomotionEnv({"Walker2d-v4", "walker2d.xml", 4, 5e-3, false, 17, 1000}) {}
 
 void Walker2dEnv::observe(std::span<double> obs) const {
   auto out = obs.begin();
@@ -68,7 +77,9 @@ void Walker2dEnv::observe(std::span<double> obs) const {
   copy_clipped(data()->qvel, model()->nv, 10.0, out);
 }
 
-double Walker2dEnv::progress_marker() const { return data()->qpos[0]; }
+double Walker2dEnv::progress_marker() const {
+  return data()->qpos[0];
+}
 
 bool Walker2dEnv::is_healthy() const {
   const mjtNum* q = data()->qpos;
@@ -90,7 +101,9 @@ void HalfCheetahEnv::observe(std::span<double> obs) const {
   copy(data()->qvel, model()->nv, out);
 }
 
-double HalfCheetahEnv::progress_marker() const { return data()->qpos[0]; }
+double HalfCheetahEnv::progress_marker() const {
+  return data()->qpos[0];
+}
 
 LocomotionTerms HalfCheetahEnv::terms(double before, const VectorD& ctrl) const {
   return {velocity(before), 0.0, 0.1 * squared_norm(ctrl)};
@@ -111,7 +124,9 @@ void AntEnv::observe(std::span<double> obs) const {
 
 // The torso body's frame position, as the benchmark reads it after the
 // step (from the last simulator step's kinematics).
-double AntEnv::progress_marker() const { return data()->xpos[3 * torso_]; }
+double AntEnv::progress_marker() const {
+  return data()->xpos[3 * torso_];
+}
 
 bool AntEnv::is_healthy() const {
   for (int i = 0; i < model()->nq; ++i)
@@ -128,11 +143,12 @@ LocomotionTerms AntEnv::terms(double before, const VectorD& ctrl) const {
 
 // --- Humanoid-v4 -----------------------------------------------------------
 
-HumanoidEnv::HumanoidEnv() : LocomotionEnv({"Humanoid-v4", "humanoid.xml", 5, 1e-2, false, 376, 1000, true}) {
+HumanoidEnv::HumanoidEnv()
+    : LocomotionEnv({"Humanoid-v4", "humanoid.xml", 5, 1e-2, false, 376, 1000, true}) {
   const mjModel* m = model();
   const Index expected = (m->nq - 2) + m->nv + 10 * m->nbody + 6 * m->nbody + m->nv + 6 * m->nbody;
   POSA_REQUIRE(expected == obs_dim(), "Humanoid-v4: the model gives " + std::to_string(expected) +
-                                     " observations, expected 376");
+                                          " observations, expected 376");
 }
 
 void HumanoidEnv::observe(std::span<double> obs) const {
@@ -159,7 +175,9 @@ double HumanoidEnv::progress_marker() const {
   return moment / mass;
 }
 
-bool HumanoidEnv::is_healthy() const { return inside(data()->qpos[2], 1.0, 2.0); }
+bool HumanoidEnv::is_healthy() const {
+  return inside(data()->qpos[2], 1.0, 2.0);
+}
 
 LocomotionTerms HumanoidEnv::terms(double before, const VectorD& ctrl) const {
   return {1.25 * velocity(before), 5.0, 0.1 * squared_norm(ctrl)};

@@ -23,13 +23,16 @@ std::shared_ptr<const mjModel> load_model(const std::string& path) {
   char error[1000] = "";
   mjModel* m = mj_loadXML(path.c_str(), nullptr, error, sizeof error);
   POSA_REQUIRE(m != nullptr, "cannot load MuJoCo model " + path + ": " + error);
-  std::shared_ptr<const mjModel> model(m, [](const mjModel* p) { mj_deleteModel(const_cast<mjModel*>(p)); });
+  std::shared_ptr<const mjModel> model(
+      m, [](const mjModel* p) { mj_deleteModel(const_cast<mjModel*>(p)); });
   cache[path] = model;
   return model;
 }
 
 MujocoEnv::MujocoEnv(MujocoTaskSpec spec)
-    : spec_(std::move(spec)), path_(model_dir() + "/" + spec_.model_file), model_(load_model(path_)) {
+    : spec_(std::move(spec)),
+      path_(model_dir() + "/" + spec_.model_file),
+      model_(load_model(path_)) {
   data_ = mj_makeData(model_.get());
   POSA_REQUIRE(data_ != nullptr, spec_.id + ": MuJoCo could not allocate its data");
   const int nu = model_->nu;
@@ -42,10 +45,14 @@ MujocoEnv::MujocoEnv(MujocoTaskSpec spec)
   }
 }
 
-MujocoEnv::~MujocoEnv() { mj_deleteData(data_); }
+MujocoEnv::~MujocoEnv() {
+  mj_deleteData(data_);
+}
 
-void MujocoEnv::set_state(const Eigen::Ref<const VectorD>& qpos, const Eigen::Ref<const VectorD>& qvel) {
-  POSA_REQUIRE(qpos.size() == model_->nq && qvel.size() == model_->nv, spec_.id + ": state has the wrong size");
+void MujocoEnv::set_state(const Eigen::Ref<const VectorD>& qpos,
+                          const Eigen::Ref<const VectorD>& qvel) {
+  POSA_REQUIRE(qpos.size() == model_->nq && qvel.size() == model_->nv,
+               spec_.id + ": state has the wrong size");
   Eigen::Map<VectorD>(data_->qpos, model_->nq) = qpos;
   Eigen::Map<VectorD>(data_->qvel, model_->nv) = qvel;
   mj_forward(model_.get(), data_);
@@ -91,7 +98,8 @@ void MujocoEnv::save_state(io::ByteWriter& out) const {
   out.put<double>(data_->time);
   out.put<std::int32_t>(steps_);
   out.put_matrix(ctrl_);
-  out.put_array(static_cast<const std::uint8_t*>(data_->buffer), static_cast<std::size_t>(model_->nbuffer));
+  out.put_array(static_cast<const std::uint8_t*>(data_->buffer),
+                static_cast<std::size_t>(model_->nbuffer));
 }
 
 void MujocoEnv::load_state(io::ByteReader& in) {

@@ -4,8 +4,9 @@
 // simulator steps, resets with noise, and leaves observation, reward and
 // termination to the task.
 
-#include <memory>
 #include <mujoco/mujoco.h>
+
+#include <memory>
 #include <string>
 
 #include "posa/core/rng.hpp"
@@ -22,7 +23,7 @@ std::shared_ptr<const mjModel> load_model(const std::string& path);
 
 struct MujocoTaskSpec {
   std::string id;
-  std::string model_file;   // file name inside model_dir()
+  std::string model_file;  // file name inside model_dir()
   int frame_skip = 1;
   double reset_noise = 0.0;
   bool gaussian_qvel_noise = false;  // qvel += c N(0,1) instead of U(-c, c)
