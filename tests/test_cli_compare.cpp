@@ -7,9 +7,11 @@
 
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <nlohmann/json.hpp>
 
 #include "cli_runner.hpp"
+#include "posa/algo/spec.hpp"
 #include "posa/analysis/runs.hpp"
 
 namespace posa {
@@ -154,6 +156,86 @@ TEST(CliCompare, ArmsCarryTheirOwnTrainSettings) {
       d.string());
   EXPECT_NE(other.exit_code, 0);
   EXPECT_NE(other.output.find("not of this compare"), std::string::npos) << other.output;
+}
+
+// Two values of a setting for an arm (one without a comma: the arm list is
+// comma-separated).
+std::pair<std::string, std::string> arm_and_other(const algo::Setting& s) {
+  algo::RunSpec spec;
+  std::string a = s.name == "subspaces" ? "2" : "", b = "3";
+  if (a.empty()) {
+    // Any two valid texts of the setting: its default and a changed one.
+    const std::string def = s.text(spec);
+    static const std::map<std::string, std::pair<std::string, std::string>> special{
+        {"gamma", {"0.9", "0.8"}},
+        {"baseline", {"stein", "rb"}},
+        {"covariance", {"block", "diag"}},
+        {"policy_hidden", {"32", "64,64"}},
+        {"value_hidden", {"32", "64,64"}},
+        {"critic_hidden", {"32", "64,64"}},
+        {"activation", {"relu", "tanh"}},
+        {"partition_method", {"spectral", "average"}},
+        {"partition_auto_rule", {"components", "linkage"}},
+        {"partition_statistic", {"mean-of-abs", "abs-of-mean"}},
+        {"clip", {"0.1", "0.2"}},
+        {"gae_lambda", {"0.9", "0.95"}},
+        {"critic_holdout", {"0.2", "0.1"}},
+        {"partition_smoothing", {"0.5", "0.9"}}};
+    const auto it = special.find(std::string(s.name));
+    if (it != special.end()) return it->second;
+    if (def == "true" || def == "false") return {def == "true" ? "false" : "true", def};
+    return {def == "1" ? "2" : "1", def};  // numbers: 1 lies in every range but a few above
+  }
+  return {a, b};
+}
+
+// An existing run is reused only if it was made with every setting the
+// compare would give it: one that differs in any one setting is refused,
+// naming the setting.
+TEST(CliCompare, ChecksEverySettingOfAnExistingRun) {
+  const fs::path d = fresh_dir("compare-every");
+  int checked = 0;
+  for (const algo::Setting& s : algo::settings()) {
+    for (const char* own :
+         {"env", "env_arg", "estimator", "seed", "steps", "threads", "checkpoint_every"})
+      if (s.name == own) goto next;
+    {
+      const auto [value, other] = arm_and_other(s);
+      const std::string arm = "ppo:" + std::string(s.name) + "=" + value;
+      algo::RunSpec run;
+      run.env = "Quadratic-m4-k2";
+      run.seed = 2;
+      run.steps = 2048;
+      s.set(run, other);
+      std::string dir_name = arm;
+      for (char& c : dir_name) c = c == ':' ? '_' : c == '=' ? '-' : c;
+      fs::create_directories(d / dir_name / "seed2");
+      std::ofstream(d / dir_name / "seed2" / "config.json") << nlohmann::json(run).dump();
+      const auto r = run_cli("compare --env Quadratic-m4-k2 --estimators " + arm +
+                             " --seeds 2 --steps 2048 --out " + d.string());
+      EXPECT_NE(r.exit_code, 0) << arm;
+      EXPECT_NE(r.output.find("its " + std::string(s.name) + " is " + s.text(run) + ", not "),
+                std::string::npos)
+          << arm << "\n"
+          << r.output;
+      ++checked;
+    }
+  next:;
+  }
+  EXPECT_GE(checked, 40);
+  // The settings posa compare gives every run itself.
+  algo::RunSpec run;
+  run.env = "Quadratic-m4-k2";
+  run.seed = 2;
+  run.steps = 4096;
+  fs::create_directories(d / "ppo" / "seed2");
+  std::ofstream(d / "ppo" / "seed2" / "config.json") << nlohmann::json(run).dump();
+  const auto r = run_cli(
+      "compare --env Quadratic-m4-k2 --estimators ppo --seeds 2 --steps 2048 "
+      "--out " +
+      d.string());
+  EXPECT_NE(r.output.find("its steps is 4096, not 2048"), std::string::npos) << r.output;
+  fs::remove_all(d);
 }
 
 TEST(CliCompare, BadInputGetsOneClearLine) {

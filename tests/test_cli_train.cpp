@@ -155,7 +155,7 @@ TEST(CliTrain, WritesTheRunDirectoryAndResumesToTheSameRows) {
 TEST(CliTrain, ConfigFileKeysSetOptions) {
   const fs::path d = fresh_dir("cfg");
   fs::create_directories(d);
-  std::ofstream(d / "run.toml") << "gamma = 0.9\nlr = 0.001\nepochs = 3\n";
+  std::ofstream(d / "run.toml") << "gamma = 0.9\nlearning_rate = 0.001\nepochs = 3\n";
   auto r = run_cli("train " + kSmall + " --steps 256 --config " + (d / "run.toml").string() +
                    " --out " + (d / "run").string());
   ASSERT_EQ(r.exit_code, 0) << r.output;
@@ -174,9 +174,12 @@ TEST(CliTrain, BadInputIsAOneLineError) {
   };
   for (const Case& cs :
        {Case{"train --env Nope-v0 --out " + d.string(), "unknown environment 'Nope-v0'"},
-        Case{"train --envs 0", "--envs"}, Case{"train --estimator reinforce", "--estimator"},
-        Case{"train --env Hopper-v4 --minibatches 5000 --out " + d.string(), "--minibatches"},
-        Case{"train --gamma 2", "--gamma"},
+        Case{"train --envs 0", "envs must lie in [1, 4096], got 0"},
+        Case{"train --estimator reinforce", "estimator: 'reinforce' is not one of"},
+        Case{"train --env Hopper-v4 --minibatches 5000 --out " + d.string(), "minibatches (5000)"},
+        Case{"train --learning-rate x", "learning_rate: 'x' is not a number"},
+        Case{"train --steps 99999999999999999999", "steps: '99999999999999999999' is out of range"},
+        Case{"train --gamma 2", "gamma must lie in [0, 1], got 2"},
         Case{"train --resume " + d.string() + "-missing", "no checkpoint.posa"},
         Case{"eval --run " + d.string() + "-missing", "no checkpoint.posa"},
         Case{"train --bogus", "bogus"}}) {

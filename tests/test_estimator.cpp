@@ -29,56 +29,65 @@ Matrix random_matrix(Index rows, Index cols, Rng& rng, double scale = 1.0) {
 // ---------------------------------------------------------------------------
 // Presets
 
+// resolve_estimator with its choices as text ("" for the preset's).
+EstimatorSpec resolve(const std::string& preset, const std::string& k, const std::string& baseline,
+                      const std::string& covariance, int act_dim) {
+  return resolve_estimator(
+      parse_preset(preset), k.empty() ? std::nullopt : std::optional(parse_subspaces(k)),
+      baseline.empty() ? std::nullopt : std::optional(parse_baseline(baseline)),
+      covariance.empty() ? std::nullopt : std::optional(policy::parse_covariance(covariance)),
+      act_dim);
+}
+
 TEST(EstimatorPresets, MatchTheTableOfEstimatorsMd) {
-  const EstimatorSpec ppo = resolve_estimator("ppo", "", "", "", 6);
+  const EstimatorSpec ppo = resolve("ppo", "", "", "", 6);
   EXPECT_EQ(ppo.source, PartitionSource::kFixed);
   EXPECT_EQ(ppo.fixed_k, 1);
   EXPECT_EQ(ppo.baseline, Baseline::kNone);
   EXPECT_EQ(ppo.covariance, policy::Covariance::kDiag);
   EXPECT_FALSE(ppo.needs_critic());
 
-  const EstimatorSpec gadb = resolve_estimator("gadb", "", "", "", 6);
+  const EstimatorSpec gadb = resolve("gadb", "", "", "", 6);
   EXPECT_EQ(gadb.fixed_k, 1);
   EXPECT_EQ(gadb.baseline, Baseline::kStein);
   EXPECT_EQ(gadb.covariance, policy::Covariance::kBlock);
   EXPECT_TRUE(gadb.needs_critic());
 
-  const EstimatorSpec adfb = resolve_estimator("adfb", "", "", "", 6);
+  const EstimatorSpec adfb = resolve("adfb", "", "", "", 6);
   EXPECT_EQ(adfb.source, PartitionSource::kFixed);
   EXPECT_EQ(adfb.fixed_k, 6);
-  EXPECT_EQ(adfb.subspaces, "6");
+  EXPECT_EQ(to_string(adfb.subspaces), "6");
   EXPECT_EQ(adfb.baseline, Baseline::kRb);
   EXPECT_EQ(adfb.covariance, policy::Covariance::kDiag);
 
-  const EstimatorSpec asdg = resolve_estimator("asdg", "", "", "", 6);
+  const EstimatorSpec asdg = resolve("asdg", "", "", "", 6);
   EXPECT_EQ(asdg.source, PartitionSource::kLearned);
   EXPECT_EQ(asdg.fixed_k, 0);
-  EXPECT_EQ(asdg.subspaces, "auto");
+  EXPECT_EQ(to_string(asdg.subspaces), "auto");
   EXPECT_EQ(asdg.baseline, Baseline::kRb);
   EXPECT_EQ(asdg.covariance, policy::Covariance::kBlock);
 }
 
 TEST(EstimatorPresets, OverridesApply) {
-  const EstimatorSpec a = resolve_estimator("asdg", "3", "stein", "diag", 6);
+  const EstimatorSpec a = resolve("asdg", "3", "stein", "diag", 6);
   EXPECT_EQ(a.source, PartitionSource::kLearned);
   EXPECT_EQ(a.fixed_k, 3);
   EXPECT_EQ(a.baseline, Baseline::kStein);
   EXPECT_EQ(a.covariance, policy::Covariance::kDiag);
   // K = 1 and K = m are fixed partitions whatever the preset.
-  EXPECT_EQ(resolve_estimator("asdg", "1", "", "", 6).source, PartitionSource::kFixed);
-  EXPECT_EQ(resolve_estimator("asdg", "6", "", "", 6).source, PartitionSource::kFixed);
-  EXPECT_EQ(resolve_estimator("ppo", "true", "", "", 6).source, PartitionSource::kTrue);
-  EXPECT_EQ(resolve_estimator("ppo", "auto", "", "", 6).source, PartitionSource::kLearned);
+  EXPECT_EQ(resolve("asdg", "1", "", "", 6).source, PartitionSource::kFixed);
+  EXPECT_EQ(resolve("asdg", "6", "", "", 6).source, PartitionSource::kFixed);
+  EXPECT_EQ(resolve("ppo", "true", "", "", 6).source, PartitionSource::kTrue);
+  EXPECT_EQ(resolve("ppo", "auto", "", "", 6).source, PartitionSource::kLearned);
 }
 
 TEST(EstimatorPresets, BadValuesNameTheProblem) {
-  expect_error([] { resolve_estimator("reinforce", "", "", "", 6); },
-               {"reinforce", "ppo, gadb, adfb, asdg"});
-  expect_error([] { resolve_estimator("asdg", "7", "", "", 6); }, {"--subspaces 7", "1..6"});
-  expect_error([] { resolve_estimator("asdg", "0", "", "", 6); }, {"--subspaces 0"});
-  expect_error([] { resolve_estimator("asdg", "two", "", "", 6); }, {"'two'", "auto"});
-  expect_error([] { resolve_estimator("asdg", "", "cv", "", 6); }, {"'cv'", "none, rb, stein"});
-  expect_error([] { resolve_estimator("asdg", "", "", "full", 6); }, {"full"});
+  expect_error([] { resolve("reinforce", "", "", "", 6); }, {"reinforce", "ppo, gadb, adfb, asdg"});
+  expect_error([] { resolve("asdg", "7", "", "", 6); }, {"subspaces 7", "1..6"});
+  expect_error([] { resolve("asdg", "0", "", "", 6); }, {"subspaces '0'"});
+  expect_error([] { resolve("asdg", "two", "", "", 6); }, {"'two'", "auto"});
+  expect_error([] { resolve("asdg", "", "cv", "", 6); }, {"'cv'", "none, rb, stein"});
+  expect_error([] { resolve("asdg", "", "", "full", 6); }, {"full"});
 }
 
 // ---------------------------------------------------------------------------
@@ -305,10 +314,10 @@ TEST(Variance, RejectsWhatItCannotMeasure) {
   const env::QuadraticTask task(env::parse_quadratic("Quadratic-m4-k2", {}));
   VarianceConfig c;
   c.repeats = 1;
-  expect_error([&] { measure_variance("Quadratic-m4-k2", task, c); }, {"--repeats"});
+  expect_error([&] { measure_variance("Quadratic-m4-k2", task, c); }, {"repeats"});
   c.repeats = 10;
-  c.estimators = {"reinforce"};
-  expect_error([&] { measure_variance("Quadratic-m4-k2", task, c); }, {"reinforce"});
+  c.estimators.clear();
+  expect_error([&] { measure_variance("Quadratic-m4-k2", task, c); }, {"estimators"});
 }
 
 }  // namespace

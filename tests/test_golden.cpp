@@ -46,39 +46,14 @@ TEST_P(GoldenProgress, SameSeedSameProgressFile) {
 INSTANTIATE_TEST_SUITE_P(Golden, GoldenProgress, ::testing::ValuesIn(testing::golden_cases(1)),
                          test_name);
 
-// The settings of a golden case as a TrainConfig (only the options the
-// checkpoint cases use), to write their checkpoints through the library.
-algo::TrainConfig config_of(const GoldenCase& c) {
-  algo::TrainConfig cfg;
+// The settings of a golden case as a RunSpec, to write their checkpoints
+// through the library.
+algo::RunSpec spec_of(const GoldenCase& c) {
+  algo::RunSpec spec;
   std::istringstream in(c.args);
   std::string flag, value;
-  while (in >> flag >> value) {
-    if (flag == "--env")
-      cfg.env = value;
-    else if (flag == "--estimator")
-      cfg.estimator = value;
-    else if (flag == "--seed")
-      cfg.seed = std::stoull(value);
-    else if (flag == "--steps")
-      cfg.total_steps = std::stol(value);
-    else if (flag == "--steps-per-iteration")
-      cfg.steps_per_iteration = std::stoi(value);
-    else if (flag == "--envs")
-      cfg.num_envs = std::stoi(value);
-    else if (flag == "--threads")
-      cfg.threads = std::stoi(value);
-    else if (flag == "--epochs")
-      cfg.epochs = std::stoi(value);
-    else if (flag == "--minibatches")
-      cfg.minibatches = std::stoi(value);
-    else if (flag == "--partition-warmup")
-      cfg.partition_warmup = std::stoi(value);
-    else if (flag == "--partition-patience")
-      cfg.partition_patience = std::stoi(value);
-    else
-      ADD_FAILURE() << "config_of does not know " << flag;
-  }
-  return cfg;
+  while (in >> flag >> value) algo::set_setting(spec, flag.substr(2), value);
+  return spec;
 }
 
 class GoldenCheckpoint : public ::testing::TestWithParam<GoldenCase> {};
@@ -90,7 +65,7 @@ TEST_P(GoldenCheckpoint, OldCheckpointResumesToTheGoldenRows) {
   const GoldenCase& c = GetParam();
   const fs::path saved = testing::golden_dir() / (c.name + ".iteration2.posa");
   if (testing::golden_write_mode()) {
-    algo::Trainer t(config_of(c));
+    algo::Trainer t(spec_of(c));
     t.iterate();
     t.iterate();
     t.checkpoint().write(saved);

@@ -16,15 +16,15 @@
 namespace posa::algo {
 namespace {
 
-TrainConfig small_config(const std::string& env, int iterations) {
-  TrainConfig c;
+RunSpec small_config(const std::string& env, int iterations) {
+  RunSpec c;
   c.env = env;
-  c.num_envs = 2;
+  c.envs = 2;
   c.threads = 2;
   c.steps_per_iteration = 256;
   c.minibatches = 4;
   c.epochs = 2;
-  c.total_steps = 256L * iterations;
+  c.steps = 256L * iterations;
   c.seed = 7;
   return c;
 }
@@ -65,9 +65,9 @@ struct ResumeCase {
 class ResumeTest : public ::testing::TestWithParam<ResumeCase> {};
 
 TEST_P(ResumeTest, ResumedRunMatchesAnUninterruptedOne) {
-  TrainConfig c = small_config(GetParam().env, 6);
-  c.estimator = GetParam().estimator;
-  c.subspaces = GetParam().subspaces;
+  RunSpec c = small_config(GetParam().env, 6);
+  algo::set_setting(c, "estimator", GetParam().estimator);
+  algo::set_setting(c, "subspaces", GetParam().subspaces);
   // A learned partition that changes before the interruption.
   c.partition_warmup = 1;
   c.partition_patience = 1;
@@ -100,15 +100,15 @@ INSTANTIATE_TEST_SUITE_P(Trainer, ResumeTest,
                          });
 
 TEST(Trainer, PresetsSetUpTheirPartitionBaselineAndCovariance) {
-  TrainConfig c = small_config("Quadratic-m6-k2:horizon=50", 4);
-  c.estimator = "asdg";
-  c.subspaces = "2";
+  RunSpec c = small_config("Quadratic-m6-k2:horizon=50", 4);
+  algo::set_setting(c, "estimator", "asdg");
+  algo::set_setting(c, "subspaces", "2");
   c.partition_warmup = 1;
   c.partition_patience = 1;
   Trainer asdg(c);
   // The resolved choices are written back, so config.json says what ran.
-  EXPECT_EQ(asdg.config().baseline, "rb");
-  EXPECT_EQ(asdg.config().covariance, "block");
+  EXPECT_EQ(asdg.spec().baseline, estimator::Baseline::kRb);
+  EXPECT_EQ(asdg.spec().covariance, policy::Covariance::kBlock);
   EXPECT_EQ(asdg.policy().partition().num_blocks(), 1);  // warm-up
   ASSERT_NE(asdg.partition_learner(), nullptr);
   IterationStats s = asdg.iterate();
@@ -120,34 +120,34 @@ TEST(Trainer, PresetsSetUpTheirPartitionBaselineAndCovariance) {
   EXPECT_EQ(s.partition, asdg.policy().partition().to_string());
 
   c = small_config("Quadratic-m6-k2:horizon=50", 2);
-  c.estimator = "adfb";
+  algo::set_setting(c, "estimator", "adfb");
   Trainer adfb(c);
   EXPECT_EQ(adfb.policy().partition(), Partition::singletons(6));
   EXPECT_EQ(adfb.partition_learner(), nullptr);
   EXPECT_EQ(adfb.iterate().subspaces, 6);
 
-  c.estimator = "ppo";
-  c.subspaces = "true";
+  algo::set_setting(c, "estimator", "ppo");
+  algo::set_setting(c, "subspaces", "true");
   Trainer oracle(c);
   const env::QuadraticTask task(env::parse_quadratic("Quadratic-m6-k2:horizon=50", {}));
   EXPECT_EQ(oracle.policy().partition(), task.partition());
   const IterationStats p = oracle.iterate();
   EXPECT_TRUE(std::isnan(p.critic_loss));  // ppo has no critic
 
-  c.estimator = "gadb";
-  c.subspaces = "";
+  algo::set_setting(c, "estimator", "gadb");
+  c.subspaces.reset();
   Trainer gadb(c);
-  EXPECT_EQ(gadb.config().baseline, "stein");
+  EXPECT_EQ(gadb.spec().baseline, estimator::Baseline::kStein);
   EXPECT_EQ(gadb.policy().partition().num_blocks(), 1);
   EXPECT_TRUE(std::isfinite(gadb.iterate().policy_loss));
 
   c = small_config("Hopper-v4", 2);
-  c.subspaces = "true";
+  algo::set_setting(c, "subspaces", "true");
   EXPECT_THROW(Trainer{c}, Error);  // Hopper has no known partition
 }
 
 TEST(Trainer, SameSeedSameRunOnAnyThreadCount) {
-  TrainConfig a = small_config("Hopper-v4", 2), b = a;
+  RunSpec a = small_config("Hopper-v4", 2), b = a;
   b.threads = 1;
   Trainer ta(a), tb(b);
   for (int i = 0; i < 2; ++i) expect_same(signature(ta.iterate()), signature(tb.iterate()));
@@ -171,12 +171,11 @@ TEST(Trainer, CorruptedOrMismatchedCheckpointsAreRejected) {
 }
 
 TEST(Trainer, BadSettingsAreRejected) {
-  TrainConfig c = small_config("Hopper-v4", 2);
+  RunSpec c = small_config("Hopper-v4", 2);
   c.minibatches = 1000;
   EXPECT_THROW(Trainer{c}, Error);
   c = small_config("Hopper-v4", 2);
-  c.estimator = "reinforce";
-  EXPECT_THROW(Trainer{c}, Error);
+  EXPECT_THROW(algo::set_setting(c, "estimator", "reinforce"), Error);
   c = small_config("Nowhere-v0", 2);
   EXPECT_THROW(Trainer{c}, Error);
   c = small_config("Hopper-v4", 2);
@@ -188,8 +187,8 @@ TEST(Trainer, BadSettingsAreRejected) {
 // --critic-epochs; with no held-out share it runs them all. A configuration
 // written before the setting existed (no key) means no held-out share.
 TEST(Trainer, CriticFitStopsEarlyOnItsHeldOutSamples) {
-  TrainConfig c = small_config("Quadratic-m6-k2:horizon=50", 6);
-  c.estimator = "asdg";
+  RunSpec c = small_config("Quadratic-m6-k2:horizon=50", 6);
+  algo::set_setting(c, "estimator", "asdg");
   c.critic_epochs = 4;
   EXPECT_EQ(c.critic_holdout_size(), 26);  // 10% of 256
   Trainer early(c);
@@ -205,7 +204,8 @@ TEST(Trainer, CriticFitStopsEarlyOnItsHeldOutSamples) {
 
   nlohmann::json j = c;
   j.erase("critic_holdout");
-  TrainConfig old = small_config("Hopper-v4", 1);
+  j.erase("format");  // a configuration of format 1
+  RunSpec old = small_config("Hopper-v4", 1);
   from_json(j, old);
   EXPECT_EQ(old.critic_holdout, 0.0);
   j["critic_holdout"] = 0.25;
@@ -225,11 +225,11 @@ TEST(Trainer, CriticFitStopsEarlyOnItsHeldOutSamples) {
 // without the key means no shrinking.
 TEST(Trainer, BaselinesShrinkByThePreviousBatchsFit) {
   for (const char* preset : {"asdg", "gadb"}) {
-    TrainConfig c = small_config("Quadratic-m6-k2:horizon=50", 6);
-    c.estimator = preset;
-    c.subspaces = std::string(preset) == "asdg" ? "2" : "";
-    TrainConfig none = c;
-    none.baseline = "none";
+    RunSpec c = small_config("Quadratic-m6-k2:horizon=50", 6);
+    algo::set_setting(c, "estimator", preset);
+    algo::set_setting(c, "subspaces", std::string(preset) == "asdg" ? "2" : "");
+    RunSpec none = c;
+    algo::set_setting(none, "baseline", "none");
     Trainer shrunk(c), plain(none);
     EXPECT_EQ(shrunk.iterate().baseline_scale, 0.0) << preset;
     plain.iterate();
@@ -249,7 +249,8 @@ TEST(Trainer, BaselinesShrinkByThePreviousBatchsFit) {
   }
   nlohmann::json j = small_config("Hopper-v4", 1);
   j.erase("critic_shrink");
-  TrainConfig old = small_config("Hopper-v4", 1);
+  j.erase("format");  // a configuration of format 1
+  RunSpec old = small_config("Hopper-v4", 1);
   from_json(j, old);
   EXPECT_FALSE(old.critic_shrink);
 }
@@ -262,19 +263,19 @@ TEST(Trainer, DiscountDefaultsToTheTasks) {
   const std::vector<std::pair<std::string, double>> cases = {
       {"Hopper-v4", 0.99}, {"Quadratic-m6-k2", 0.0}, {"2x-Quadratic-m4-k2", 0.0}};
   for (const auto& [env, expected] : cases) {
-    TrainConfig c = small_config(env, 1);
-    c.gamma = -1.0;
-    EXPECT_EQ(Trainer(c).config().gamma, expected) << env;
+    RunSpec c = small_config(env, 1);
+    c.gamma.reset();
+    EXPECT_EQ(Trainer(c).spec().gamma, expected) << env;
     c.gamma = 0.5;
-    EXPECT_EQ(Trainer(c).config().gamma, 0.5) << env;
+    EXPECT_EQ(Trainer(c).spec().gamma, 0.5) << env;
   }
-  TrainConfig c = small_config("Hopper-v4", 1);
+  RunSpec c = small_config("Hopper-v4", 1);
   c.gamma = -0.5;
   EXPECT_THROW(Trainer{c}, Error);
 }
 
 TEST(Trainer, NonFiniteUpdatesStopWithAMessage) {
-  TrainConfig c = small_config("Hopper-v4", 20);
+  RunSpec c = small_config("Hopper-v4", 20);
   c.learning_rate = 1e30;
   c.anneal_lr = false;
   Trainer t(c);
@@ -292,12 +293,12 @@ TEST(Trainer, ShortRunOnTheQuadraticTaskImproves) {
   // about -186 (200 steps each), those of iteration 25 about -79. The
   // assertion asks for half of that gain: the last return must exceed the
   // first by at least half its magnitude.
-  TrainConfig c;
+  RunSpec c;
   c.env = "Quadratic-m4-k2";
-  c.num_envs = 4;
+  c.envs = 4;
   c.steps_per_iteration = 1024;
   c.minibatches = 8;
-  c.total_steps = 1024L * 25;
+  c.steps = 1024L * 25;
   c.seed = 3;
   Trainer t(c);
   double first = std::nan(""), last = std::nan("");

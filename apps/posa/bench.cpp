@@ -128,11 +128,11 @@ class VecEnvStepper {
 class TrainingRun {
  public:
   TrainingRun(const std::string& id, const std::string& estimator, int iterations) {
-    algo::TrainConfig c;
+    algo::RunSpec c;
     c.env = id;
-    c.estimator = estimator;
+    c.estimator = estimator::parse_preset(estimator);
     c.threads = 2;
-    c.total_steps = static_cast<long>(c.steps_per_iteration) * (iterations + 1);
+    c.steps = static_cast<long>(c.steps_per_iteration) * (iterations + 1);
     batch_ = c.batch_size();
     trainer_ = std::make_unique<algo::Trainer>(c);
     trainer_->iterate();
@@ -143,7 +143,7 @@ class TrainingRun {
     times_.push_back(trainer_->iterate().times);
     return static_cast<double>(batch_) / elapsed(start);
   }
-  [[nodiscard]] int steps_per_env() const { return trainer_->config().steps_per_env(); }
+  [[nodiscard]] int steps_per_env() const { return trainer_->spec().steps_per_env(); }
 
   // Median milliseconds per iteration of each phase.
   [[nodiscard]] nlohmann::ordered_json phases_ms() const {

@@ -3,6 +3,7 @@
 #include <fstream>
 #include <map>
 
+#include "posa/algo/spec.hpp"
 #include "posa/core/error.hpp"
 
 namespace posa::cli {
@@ -38,6 +39,32 @@ std::string trim(const std::string& s) {
 
 }  // namespace
 
+std::vector<FileSetting> read_settings_file(const std::string& path) {
+  std::ifstream in(path);
+  POSA_REQUIRE(static_cast<bool>(in), "--config: cannot open " + path);
+  std::vector<FileSetting> out;
+  std::string line;
+  for (int number = 1; std::getline(in, line); ++number) {
+    const std::string where = path + ":" + std::to_string(number);
+    line = trim(line.substr(0, line.find('#')));
+    if (line.empty() || line.front() == '[') continue;
+    const auto eq = line.find('=');
+    POSA_REQUIRE(eq != std::string::npos && eq > 0,
+                 where + ": expected key = value, got '" + line + "'");
+    const std::string key = trim(line.substr(0, eq));
+    std::string value = trim(line.substr(eq + 1));
+    if (value.size() >= 2 && (value.front() == '"' || value.front() == '\'') &&
+        value.back() == value.front())
+      value = value.substr(1, value.size() - 2);
+    if (value.size() >= 2 && value.front() == '[' && value.back() == ']')
+      value = value.substr(1, value.size() - 2);
+    POSA_REQUIRE(algo::find_setting(key) != nullptr,
+                 where + ": '" + key + "' is not a setting (see posa train --help)");
+    out.push_back({key, value, where});
+  }
+  return out;
+}
+
 std::vector<std::string> expand_config_file(int argc, char** argv) {
   std::vector<std::string> args(argv + 1, argv + argc);
   std::vector<std::string> settings;
@@ -52,27 +79,9 @@ std::vector<std::string> expand_config_file(int argc, char** argv) {
     } else {
       path = args[i].substr(9);
     }
-    std::ifstream in(path);
-    POSA_REQUIRE(static_cast<bool>(in), "--config: cannot open " + path);
-    std::string line;
-    for (int number = 1; std::getline(in, line); ++number) {
-      line = trim(line.substr(0, line.find('#')));
-      if (line.empty() || line.front() == '[') continue;
-      const auto eq = line.find('=');
-      POSA_REQUIRE(
-          eq != std::string::npos && eq > 0,
-          path + ":" + std::to_string(number) + ": expected key = value, got '" + line + "'");
-      std::string key = trim(line.substr(0, eq));
-      std::string value = trim(line.substr(eq + 1));
-      if (value.size() >= 2 && (value.front() == '"' || value.front() == '\'') &&
-          value.back() == value.front())
-        value = value.substr(1, value.size() - 2);
-      if (value.size() >= 2 && value.front() == '[' && value.back() == ']')
-        value = value.substr(1, value.size() - 2);
-      for (char& c : key)
-        if (c == '_') c = '-';
-      settings.push_back("--" + key);
-      settings.push_back(value);
+    for (const auto& s : read_settings_file(path)) {
+      settings.push_back(algo::find_setting(s.key)->flag());
+      settings.push_back(s.value);
     }
     args.erase(args.begin() + static_cast<long>(i), args.begin() + static_cast<long>(i + used));
     --i;

@@ -23,6 +23,13 @@ int run_selected(const CLI::App& app);
 // file and line.
 std::vector<std::string> expand_config_file(int argc, char** argv);
 
+// The key = value settings of such a file, keys as written; every key must
+// name a run setting (posa/algo/spec.hpp). Errors name the file and line.
+struct FileSetting {
+  std::string key, value, where;  // where: "FILE:LINE"
+};
+std::vector<FileSetting> read_settings_file(const std::string& path);
+
 void register_demo(CLI::App& app);
 void register_envs(CLI::App& app);
 void register_bench(CLI::App& app);

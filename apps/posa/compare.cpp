@@ -23,7 +23,7 @@
 
 #include "commands.hpp"
 #include "plot.hpp"
-#include "posa/algo/config.hpp"
+#include "posa/algo/spec.hpp"
 #include "posa/algo/trainer.hpp"
 #include "posa/analysis/runs.hpp"
 #include "posa/core/error.hpp"
@@ -56,36 +56,51 @@ struct CompareOptions {
 // written PRESET[:key=value]... (asdg:subspaces=2:critic-epochs=2).
 struct Arm {
   std::string label;  // as given
-  std::string preset;
-  std::vector<std::pair<std::string, std::string>> settings;
+  estimator::Preset preset = estimator::Preset::kPpo;
+  std::vector<std::pair<const algo::Setting*, std::string>> settings;
   std::string dir_name;  // the label with ':' as '_' and '=' as '-'
 };
+
+// Settings posa compare sets for every run itself.
+bool set_by_compare(std::string_view name) {
+  for (const char* own : {"env", "env_arg", "estimator", "seed", "steps", "threads"})
+    if (name == own) return true;
+  return false;
+}
 
 Arm parse_arm(const std::string& text) {
   Arm arm;
   arm.label = text;
-  std::size_t start = 0;
   std::vector<std::string> parts;
+  std::size_t start = 0;
   for (std::size_t i = 0; i <= text.size(); ++i)
     if (i == text.size() || text[i] == ':') {
       parts.push_back(text.substr(start, i - start));
       start = i + 1;
     }
-  arm.preset = parts.front();
-  POSA_REQUIRE(
-      arm.preset == "ppo" || arm.preset == "gadb" || arm.preset == "adfb" || arm.preset == "asdg",
-      "--estimators: unknown estimator '" + arm.preset + "' in '" + text +
-          "' (known: ppo, gadb, adfb, asdg, each optionally followed by :key=value "
-          "settings of posa train)");
+  try {
+    arm.preset = estimator::parse_preset(parts.front());
+  } catch (const Error& e) {
+    throw Error("--estimators: " + std::string(e.what()) + " in '" + text +
+                "', each optionally followed by :key=value settings of posa train");
+  }
+  algo::RunSpec check;  // every value parses and lies in its range
   for (std::size_t i = 1; i < parts.size(); ++i) {
     const auto eq = parts[i].find('=');
     POSA_REQUIRE(eq != std::string::npos && eq > 0 && eq + 1 < parts[i].size(),
                  "--estimators: '" + parts[i] + "' in '" + text + "' is not key=value");
-    const std::string key = parts[i].substr(0, eq);
-    for (const char* reserved : {"env", "estimator", "seed", "steps", "out", "resume", "threads"})
-      POSA_REQUIRE(key != reserved,
-                   "--estimators: '" + key + "' in '" + text + "' is set by posa compare itself");
-    arm.settings.emplace_back(key, parts[i].substr(eq + 1));
+    const std::string key = parts[i].substr(0, eq), value = parts[i].substr(eq + 1);
+    const algo::Setting* s = algo::find_setting(key);
+    POSA_REQUIRE(s != nullptr, "--estimators: '" + key + "' in '" + text +
+                                   "' is not a setting of posa train (see posa train --help)");
+    POSA_REQUIRE(!set_by_compare(s->name),
+                 "--estimators: '" + key + "' in '" + text + "' is set by posa compare itself");
+    try {
+      s->set(check, value);
+    } catch (const Error& e) {
+      throw Error("--estimators: " + std::string(e.what()) + " (in '" + text + "')");
+    }
+    arm.settings.emplace_back(s, value);
   }
   for (char c : text) arm.dir_name += c == ':' ? '_' : c == '=' ? '-' : c;
   POSA_REQUIRE(
@@ -94,29 +109,46 @@ Arm parse_arm(const std::string& text) {
   return arm;
 }
 
-// Whether a config.json value is the setting's value ("2" and 2 alike).
-bool same_setting(const nlohmann::json& v, const std::string& value) {
-  if (v.is_string()) return v.get<std::string>() == value;
-  if (v.is_number()) {
-    char* end = nullptr;
-    const double x = std::strtod(value.c_str(), &end);
-    return end != value.c_str() && *end == '\0' && x == v.get<double>();
-  }
-  if (v.is_boolean()) return (value == "true" || value == "1") == v.get<bool>();
-  if (v.is_array()) {
-    std::string joined;
-    for (const auto& e : v)
-      joined += (joined.empty() ? "" : ",") + (e.is_string() ? e.get<std::string>() : e.dump());
-    return joined == value;
-  }
-  return v.dump() == value;
-}
-
 struct Pair {
   Arm arm;
   std::uint64_t seed;
   fs::path dir;
 };
+
+// The specification a pair's run is started with (before the preset and
+// the task resolve what it leaves unset).
+algo::RunSpec intended_spec(const Pair& p, const CompareOptions& opt) {
+  algo::RunSpec spec;
+  if (!opt.train_config.empty())
+    for (const auto& f : read_settings_file(opt.train_config)) {
+      try {
+        algo::set_setting(spec, f.key, f.value);
+      } catch (const Error& e) {
+        throw Error(f.where + ": " + e.what());
+      }
+    }
+  spec.env = opt.env;
+  spec.env_arg = opt.env_args;
+  spec.estimator = p.arm.preset;
+  spec.seed = p.seed;
+  spec.steps = opt.steps;
+  for (const auto& [setting, value] : p.arm.settings) setting->set(spec, value);
+  return spec;
+}
+
+// The settings in which a run's configuration differs from the intended
+// one ("; its lr is 0.001, not 0.0003"), those that do not change what is
+// computed (threads, checkpoint_every) and those the intended one leaves
+// to the preset or the task aside.
+std::string differences(const algo::RunSpec& run, const algo::RunSpec& intended) {
+  std::string out;
+  for (const auto& s : algo::settings()) {
+    if (s.name == "threads" || s.name == "checkpoint_every" || !s.is_set(intended)) continue;
+    if (s.text(run) != s.text(intended))
+      out += "; its " + std::string(s.name) + " is " + s.text(run) + ", not " + s.text(intended);
+  }
+  return out;
+}
 
 enum class RunState { kComplete, kResumable, kFresh };
 
@@ -128,7 +160,7 @@ RunState inspect(const Pair& p, const CompareOptions& opt) {
   // config.json is written atomically: one that does not read is not a
   // posa run of this version, and is not overwritten.
   const auto j = nlohmann::json::parse(in, nullptr, false);
-  algo::TrainConfig c;
+  algo::RunSpec c;
   bool readable = !j.is_discarded();
   if (readable) {
     try {
@@ -139,19 +171,12 @@ RunState inspect(const Pair& p, const CompareOptions& opt) {
   }
   POSA_REQUIRE(readable,
                (p.dir / "config.json").string() + " is not a posa run's config; use another --out");
-  std::string differs;
-  for (const auto& [key, value] : p.arm.settings) {
-    std::string json_key = key;
-    for (char& ch : json_key)
-      if (ch == '-') ch = '_';
-    if (j.contains(json_key) && !same_setting(j[json_key], value))
-      differs += "; its " + key + " is " + j[json_key].dump() + ", not " + value;
-  }
-  POSA_REQUIRE(c.env == opt.env && c.estimator == p.arm.preset && c.seed == p.seed &&
-                   c.total_steps == opt.steps && differs.empty(),
-               p.dir.string() + " holds a run of " + c.env + " / " + c.estimator + " / seed " +
-                   std::to_string(c.seed) + " / " + std::to_string(c.total_steps) + " steps" +
-                   differs + ", not of this compare; use another --out");
+  const std::string differs = differences(c, intended_spec(p, opt));
+  POSA_REQUIRE(differs.empty(), p.dir.string() + " holds a run of " + c.env + " / " +
+                                    estimator::preset_name(c.estimator) + " / seed " +
+                                    std::to_string(c.seed) + " / " + std::to_string(c.steps) +
+                                    " steps" + differs +
+                                    ", not of this compare; use another --out");
   long rows = 0;
   if (fs::exists(p.dir / "progress.csv"))
     rows = static_cast<long>(analysis::read_progress(p.dir).rows());
@@ -174,7 +199,7 @@ std::vector<std::string> train_args(const Pair& p, const CompareOptions& opt, Ru
                              "--env",
                              opt.env,
                              "--estimator",
-                             p.arm.preset,
+                             estimator::preset_name(p.arm.preset),
                              "--seed",
                              std::to_string(p.seed),
                              "--steps",
@@ -193,8 +218,8 @@ std::vector<std::string> train_args(const Pair& p, const CompareOptions& opt, Ru
     a.emplace_back("--env-arg");
     a.push_back(e);
   }
-  for (const auto& [key, value] : p.arm.settings) {
-    a.push_back("--" + key);
+  for (const auto& [setting, value] : p.arm.settings) {
+    a.push_back(setting->flag());
     a.push_back(value);
   }
   return a;

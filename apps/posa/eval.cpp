@@ -26,9 +26,9 @@ int run_eval(const EvalOptions& opt) {
   const std::filesystem::path ck = std::filesystem::path(opt.run) / "checkpoint.posa";
   POSA_REQUIRE(std::filesystem::exists(ck), "--run " + opt.run + ": no checkpoint.posa there");
   const auto trainer = algo::Trainer::from_checkpoint(io::Checkpoint::read(ck));
-  const algo::TrainConfig& cfg = trainer->config();
+  const algo::RunSpec& cfg = trainer->spec();
   env::EnvArgs args;
-  for (const auto& a : cfg.env_args) env::parse_env_arg(a, args);
+  for (const auto& a : cfg.env_arg) env::parse_env_arg(a, args);
   auto e = env::make_env(cfg.env, args);
   env::ObsNormalizer norm = trainer->obs_normalizer();
   const policy::GaussianPolicy& pi = trainer->policy();

@@ -17,6 +17,7 @@
 #include "posa/io/checkpoint.hpp"
 #include "posa/io/progress_log.hpp"
 #include "posa/version.hpp"
+#include "settings_cli.hpp"
 
 namespace posa::cli {
 namespace {
@@ -30,7 +31,7 @@ extern "C" void on_sigint(int) {
 }
 
 struct TrainOptions {
-  algo::TrainConfig config;
+  algo::RunSpec config;
   std::string out;
   std::string resume;
   bool quiet = false;
@@ -91,7 +92,7 @@ std::vector<std::string> row(const algo::IterationStats& s) {
           s.partition};
 }
 
-void write_config(const fs::path& dir, const algo::TrainConfig& c) {
+void write_config(const fs::path& dir, const algo::RunSpec& c) {
   nlohmann::json j = c;
   j["version"] = kVersion;
   const std::string text = j.dump(2) + "\n";
@@ -119,8 +120,9 @@ int run_train(TrainOptions& opt) {
     trainer = algo::Trainer::from_checkpoint(io::Checkpoint::decode(bytes, ck.string()), &comm);
   } else {
     trainer = std::make_unique<algo::Trainer>(opt.config, &comm);
-    dir = opt.out.empty() ? fs::path("runs") / (opt.config.env + "-" + opt.config.estimator + "-s" +
-                                                std::to_string(opt.config.seed))
+    dir = opt.out.empty() ? fs::path("runs") / (opt.config.env + "-" +
+                                                estimator::preset_name(opt.config.estimator) +
+                                                "-s" + std::to_string(opt.config.seed))
                           : fs::path(opt.out);
     if (writer) {
       if (opt.overwrite) {
@@ -133,7 +135,7 @@ int run_train(TrainOptions& opt) {
       fs::create_directories(dir);
     }
   }
-  const algo::TrainConfig& cfg = trainer->config();
+  const algo::RunSpec& cfg = trainer->spec();
   std::unique_ptr<io::ProgressLog> log;
   if (writer) {
     write_config(dir, cfg);
@@ -154,10 +156,10 @@ int run_train(TrainOptions& opt) {
   const bool tty = isatty(STDERR_FILENO) != 0 && !quiet;
   const long total_iterations = cfg.num_iterations();
   if (!quiet) {
-    std::fprintf(stderr, "posa train: %s, %s, seed %llu, %ld steps (%ld iterations of %ld",
-                 cfg.env.c_str(), cfg.estimator.c_str(), static_cast<unsigned long long>(cfg.seed),
-                 total_iterations * cfg.global_batch_size(), total_iterations,
-                 cfg.global_batch_size());
+    std::fprintf(
+        stderr, "posa train: %s, %s, seed %llu, %ld steps (%ld iterations of %ld", cfg.env.c_str(),
+        estimator::preset_name(cfg.estimator), static_cast<unsigned long long>(cfg.seed),
+        total_iterations * cfg.global_batch_size(), total_iterations, cfg.global_batch_size());
     if (cfg.ranks > 1) std::fprintf(stderr, " on %d ranks", cfg.ranks);
     std::fprintf(stderr, ") -> %s\n", dir.c_str());
   }
@@ -204,163 +206,16 @@ int run_train(TrainOptions& opt) {
 
 void register_train(CLI::App& app) {
   auto opt = std::make_shared<TrainOptions>();
-  algo::TrainConfig& c = opt->config;
   CLI::App* sub =
       app.add_subcommand("train", "Train a policy (PPO family) and write a run directory");
   // Settings from --config come first (see expand_config_file); the last
   // occurrence of an option wins, so the command line overrides the file.
-  sub->option_defaults()->multi_option_policy(CLI::MultiOptionPolicy::TakeLast);
   sub->add_option("--config",
-                  "TOML/INI file of key = value lines, keys as these option names (lr = 3e-4)");
-  sub->add_option("--env", c.env, "Environment id (see posa envs)")->capture_default_str();
-  sub->add_option("--env-arg", c.env_args, "Task option key=value (repeatable)");
-  sub->add_option("--estimator", c.estimator,
-                  "Estimator preset: ppo, gadb, adfb, asdg (ESTIMATORS.md)")
-      ->check(CLI::IsMember({"ppo", "gadb", "adfb", "asdg"}))
-      ->capture_default_str();
-  sub->add_option("--subspaces", c.subspaces,
-                  "Action blocks K: a number, auto (learned K) or true (the task's known "
-                  "partition); default per preset");
-  sub->add_option("--baseline", c.baseline,
-                  "Per-block baseline: none, rb, stein; default per preset")
-      ->check(CLI::IsMember({"none", "rb", "stein"}));
-  sub->add_flag_function(
-      "--stein", [&c](std::int64_t) { c.baseline = "stein"; }, "Same as --baseline stein");
-  sub->add_option("--steps", c.total_steps, "Environment steps in total")
-      ->check(CLI::PositiveNumber)
-      ->capture_default_str();
-  sub->add_option("--seed", c.seed, "Random seed")->capture_default_str();
-  sub->add_option("--envs", c.num_envs, "Parallel environments")
-      ->check(CLI::Range(1, 4096))
-      ->capture_default_str();
-  sub->add_option("--threads", c.threads, "Threads stepping environments")
-      ->check(CLI::Range(1, 256))
-      ->capture_default_str();
+                  "TOML/INI file of key = value lines, keys as the setting names "
+                  "(learning_rate = 3e-4)");
+  add_run_settings(sub, opt->config);
   sub->add_option("--out", opt->out, "Run directory (default runs/<env>-<estimator>-s<seed>)");
   sub->add_option("--resume", opt->resume, "Continue the run in this directory");
-  sub->add_option("--checkpoint-every", c.checkpoint_every, "Checkpoint every N iterations")
-      ->check(CLI::PositiveNumber)
-      ->capture_default_str();
-  sub->add_option("--steps-per-iteration", c.steps_per_iteration,
-                  "Rollout length over all environments")
-      ->check(CLI::PositiveNumber)
-      ->capture_default_str();
-  sub->add_option("--epochs", c.epochs, "Update epochs per iteration")
-      ->check(CLI::PositiveNumber)
-      ->capture_default_str();
-  sub->add_option("--minibatches", c.minibatches, "Minibatches per epoch")
-      ->check(CLI::PositiveNumber)
-      ->capture_default_str();
-  sub->add_option("--lr", c.learning_rate, "Adam learning rate")
-      ->check(CLI::PositiveNumber)
-      ->capture_default_str();
-  sub->add_option("--anneal-lr", c.anneal_lr, "Anneal the learning rate linearly to 0")
-      ->capture_default_str();
-  sub->add_option("--gamma", c.gamma,
-                  "Discount in [0, 1]; default the task's: 0.99, and 0 for the quadratic tasks, "
-                  "where an action affects only its own step's reward")
-      ->check(CLI::Range(0.0, 1.0));
-  sub->add_option("--gae-lambda", c.gae_lambda, "GAE lambda")
-      ->check(CLI::Range(0.0, 1.0))
-      ->capture_default_str();
-  sub->add_option("--clip", c.clip, "Surrogate clip epsilon")
-      ->check(CLI::Range(0.0, 1.0))
-      ->capture_default_str();
-  sub->add_option("--clip-value", c.clip_value, "Clip the value loss")->capture_default_str();
-  sub->add_option("--value-coef", c.value_coef, "Value loss coefficient")
-      ->check(CLI::NonNegativeNumber)
-      ->capture_default_str();
-  sub->add_option("--entropy-coef", c.entropy_coef, "Entropy bonus coefficient")
-      ->check(CLI::NonNegativeNumber)
-      ->capture_default_str();
-  sub->add_option("--max-grad-norm", c.max_grad_norm, "Global gradient-norm clip")
-      ->check(CLI::PositiveNumber)
-      ->capture_default_str();
-  sub->add_option("--adam-epsilon", c.adam_epsilon, "Adam epsilon")
-      ->check(CLI::PositiveNumber)
-      ->capture_default_str();
-  sub->add_option("--normalize-obs", c.normalize_obs, "Running observation normalisation")
-      ->capture_default_str();
-  sub->add_option("--scale-reward", c.scale_reward, "Reward scaling by the return's running std")
-      ->capture_default_str();
-  sub->add_option("--obs-clip", c.obs_clip, "Clip of normalised observations")
-      ->check(CLI::PositiveNumber)
-      ->capture_default_str();
-  sub->add_option("--reward-clip", c.reward_clip, "Clip of scaled rewards")
-      ->check(CLI::PositiveNumber)
-      ->capture_default_str();
-  sub->add_option("--policy-hidden", c.policy_hidden, "Policy hidden layer sizes")
-      ->delimiter(',')
-      ->capture_default_str();
-  sub->add_option("--value-hidden", c.value_hidden, "Value hidden layer sizes")
-      ->delimiter(',')
-      ->capture_default_str();
-  sub->add_option("--activation", c.activation, "Hidden activation")
-      ->check(CLI::IsMember({"tanh", "relu"}))
-      ->capture_default_str();
-  sub->add_option("--init-log-std", c.init_log_std, "Initial log standard deviation")
-      ->capture_default_str();
-  sub->add_option("--cov", c.covariance, "Covariance factor: diag or block; default per preset")
-      ->check(CLI::IsMember({"diag", "block"}));
-  sub->add_option("--critic-hidden", c.critic_hidden,
-                  "Critic hidden layer sizes (state and deep networks)")
-      ->delimiter(',')
-      ->capture_default_str();
-  sub->add_option("--critic-fm", c.critic_fm, "Critic factorization-machine latent size")
-      ->check(CLI::PositiveNumber)
-      ->capture_default_str();
-  sub->add_option("--critic-epochs", c.critic_epochs, "Critic epochs per iteration")
-      ->check(CLI::PositiveNumber)
-      ->capture_default_str();
-  sub->add_option("--critic-minibatches", c.critic_minibatches, "Critic minibatches per epoch")
-      ->check(CLI::PositiveNumber)
-      ->capture_default_str();
-  sub->add_option("--critic-lr", c.critic_lr, "Critic Adam learning rate")
-      ->check(CLI::PositiveNumber)
-      ->capture_default_str();
-  sub->add_option("--critic-weight-decay", c.critic_weight_decay, "Critic L2 weight decay")
-      ->check(CLI::NonNegativeNumber)
-      ->capture_default_str();
-  sub->add_option("--critic-replay", c.critic_replay,
-                  "Batches the critic fits on (the latest and those before it)")
-      ->check(CLI::Range(1, 64))
-      ->capture_default_str();
-  sub->add_option("--critic-holdout", c.critic_holdout,
-                  "Share of each batch held out of the critic's fit to stop it early (0: fit "
-                  "every epoch on all samples)")
-      ->check(CLI::Range(0.0, 0.5))
-      ->capture_default_str();
-  sub->add_option("--critic-shrink", c.critic_shrink,
-                  "Scale the critic's baselines by the previous batch's regression coefficient "
-                  "of the advantages on the critic (true/false)")
-      ->capture_default_str();
-  sub->add_option("--partition-auto-rule", c.partition_auto_rule,
-                  std::string("auto K rule: ") + partition::auto_k_rule_choices())
-      ->capture_default_str();
-  sub->add_option(
-         "--partition-method", c.partition_method,
-         std::string("K-way split of the Hessian graph: ") + partition::split_method_choices())
-      ->capture_default_str();
-  sub->add_option("--partition-tau", c.partition_tau,
-                  "auto K threshold, relative to the median edge")
-      ->check(CLI::PositiveNumber)
-      ->capture_default_str();
-  sub->add_option("--partition-smoothing", c.partition_smoothing,
-                  "Hessian smoothing alpha over iterations")
-      ->check(CLI::Range(0.0, 0.999999))
-      ->capture_default_str();
-  sub->add_option("--partition-warmup", c.partition_warmup,
-                  "Iterations with K = 1 before the first learned partition")
-      ->check(CLI::NonNegativeNumber)
-      ->capture_default_str();
-  sub->add_option("--partition-patience", c.partition_patience,
-                  "Updates a new split must persist before it is adopted")
-      ->check(CLI::PositiveNumber)
-      ->capture_default_str();
-  sub->add_option("--partition-statistic", c.partition_statistic,
-                  "Batch average of V V^T: abs-of-mean or mean-of-abs")
-      ->check(CLI::IsMember({"abs-of-mean", "mean-of-abs"}))
-      ->capture_default_str();
   sub->add_flag("--quiet", opt->quiet, "No progress output");
   sub->add_flag("--overwrite", opt->overwrite, "Replace a run already in --out");
   add_command(sub, [opt] { return run_train(*opt); });

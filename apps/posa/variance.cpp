@@ -40,11 +40,11 @@ int run_variance(const VarianceOptions& opt) {
     const std::filesystem::path ck = std::filesystem::path(opt.run) / "checkpoint.posa";
     POSA_REQUIRE(std::filesystem::exists(ck), "--run " + opt.run + ": no checkpoint.posa there");
     trainer = algo::Trainer::from_checkpoint(io::Checkpoint::read(ck));
-    const algo::TrainConfig& cfg = trainer->config();
+    const algo::RunSpec& cfg = trainer->spec();
     POSA_REQUIRE(env_id.empty() || env_id == cfg.env,
                  "--env " + env_id + " differs from the run's environment " + cfg.env);
     env_id = cfg.env;
-    if (env_args.empty()) env_args = cfg.env_args;
+    if (env_args.empty()) env_args = cfg.env_arg;
   }
   if (env_id.empty()) env_id = "Quadratic-m20-k4";
   POSA_REQUIRE(env_id.rfind("Quadratic-", 0) == 0,
@@ -56,17 +56,18 @@ int run_variance(const VarianceOptions& opt) {
   const env::QuadraticTask task(env::parse_quadratic(env_id, args));
 
   estimator::VarianceConfig vc;
-  vc.estimators = opt.estimators;
+  vc.estimators.clear();
+  for (const auto& name : opt.estimators) vc.estimators.push_back(estimator::parse_preset(name));
   vc.critic = estimator::parse_critic_kind(opt.critic);
   vc.repeats = opt.repeats;
   vc.batch = opt.batch;
   vc.seed = opt.seed;
-  vc.subspaces = opt.subspaces;
+  if (!opt.subspaces.empty()) vc.subspaces = estimator::parse_subspaces(opt.subspaces);
   vc.fit_samples = opt.fit_samples;
   vc.fit_epochs = opt.fit_epochs;
   if (trainer) {
     vc.policy = &trainer->policy();
-    if (trainer->config().normalize_obs) vc.obs_normalizer = &trainer->obs_normalizer();
+    if (trainer->spec().normalize_obs) vc.obs_normalizer = &trainer->obs_normalizer();
   }
   const estimator::VarianceReport rep = estimator::measure_variance(env_id, task, vc);
 

@@ -105,9 +105,9 @@ int main(int argc, char** argv) {
 
   const auto ck = io::Checkpoint::read(run + "/checkpoint.posa");
   const auto trainer = algo::Trainer::from_checkpoint(ck);
-  const algo::TrainConfig& cfg = trainer->config();
+  const algo::RunSpec& cfg = trainer->spec();
   env::EnvArgs args;
-  for (const auto& a : cfg.env_args) env::parse_env_arg(a, args);
+  for (const auto& a : cfg.env_arg) env::parse_env_arg(a, args);
   auto env = env::make_env(cfg.env, args);
   const policy::GaussianPolicy& pi = trainer->policy();
   const Index m = pi.act_dim();
@@ -116,7 +116,7 @@ int main(int argc, char** argv) {
   for (Index i = 0; i < m; ++i) sigma[i] = static_cast<double>(factor.row(i).norm());
   const auto truth = env->true_partition();
 
-  Rollout roll(*env, pi, trainer->obs_normalizer(), cfg.gamma, horizon);
+  Rollout roll(*env, pi, trainer->obs_normalizer(), *cfg.gamma, horizon);
   // States: every 25th step of the policy's own episodes.
   std::vector<std::vector<std::uint8_t>> saved;
   std::vector<VectorD> means;
@@ -190,7 +190,7 @@ int main(int argc, char** argv) {
   const MatrixD mean = sum / n;
   const MatrixD se = ((sum_sq / n - mean.cwiseProduct(mean)).cwiseMax(0.0) / (n - 1)).cwiseSqrt();
   std::printf("%s: %zu states x %d draws, horizon %d, gamma %.3g, h = %.2g sigma\n",
-              cfg.env.c_str(), saved.size(), draws, horizon, cfg.gamma, c);
+              cfg.env.c_str(), saved.size(), draws, horizon, *cfg.gamma, c);
   std::printf("policy std:");
   for (Index i = 0; i < m; ++i) std::printf(" %.3f", sigma[i]);
   std::printf("\nmean spread of Q over a ~ pi (common noise): %.4g\n", spread_sum / n);

@@ -26,7 +26,7 @@ dist::Communicator* or_single(dist::Communicator* comm) {
   return comm != nullptr ? comm : &dist::single_process();
 }
 
-TrainConfig with_ranks(TrainConfig c, const dist::Communicator& comm) {
+RunSpec with_ranks(RunSpec c, const dist::Communicator& comm) {
   c.ranks = comm.size();
   return c;
 }
@@ -41,23 +41,20 @@ std::vector<Index> to_index(const std::vector<long>& v) {
   return {v.begin(), v.end()};
 }
 
-policy::GaussianPolicyConfig policy_config(const TrainConfig& c, Index obs_dim, Index act_dim,
+policy::GaussianPolicyConfig policy_config(const RunSpec& c, Index obs_dim, Index act_dim,
                                            policy::Covariance covariance) {
   policy::GaussianPolicyConfig p;
   p.obs_dim = obs_dim;
   p.act_dim = act_dim;
   p.hidden = to_index(c.policy_hidden);
-  p.activation = nn::parse_activation(c.activation);
+  p.activation = c.activation;
   p.covariance = covariance;
   p.init_log_std = c.init_log_std;
   return p;
 }
 
-const TrainConfig& validated(const TrainConfig& c) {
+RunSpec validated(RunSpec c) {
   c.validate();
-  partition::parse_split_method(c.partition_method);
-  partition::parse_auto_k_rule(c.partition_auto_rule);
-  estimator::parse_hessian_statistic(c.partition_statistic);
   return c;
 }
 
@@ -71,7 +68,7 @@ Partition initial_partition(const estimator::EstimatorSpec& spec, const env::Vec
     case estimator::PartitionSource::kTrue: {
       const auto p = venv.env(0).true_partition();
       POSA_REQUIRE(p.has_value(),
-                   "--subspaces true: environment " + venv.env(0).id() + " has no known partition");
+                   "subspaces true: environment " + venv.env(0).id() + " has no known partition");
       return *p;
     }
     case estimator::PartitionSource::kLearned:
@@ -80,12 +77,11 @@ Partition initial_partition(const estimator::EstimatorSpec& spec, const env::Vec
   return Partition::single_block(m);
 }
 
-partition::LearnerConfig learner_config(const TrainConfig& c,
-                                        const estimator::EstimatorSpec& spec) {
+partition::LearnerConfig learner_config(const RunSpec& c, const estimator::EstimatorSpec& spec) {
   partition::LearnerConfig l;
   l.subspaces = spec.fixed_k;
-  l.method = partition::parse_split_method(c.partition_method);
-  l.auto_rule = partition::parse_auto_k_rule(c.partition_auto_rule);
+  l.method = c.partition_method;
+  l.auto_rule = c.partition_auto_rule;
   l.tau = c.partition_tau;
   l.smoothing = c.partition_smoothing;
   l.warmup = c.partition_warmup;
@@ -93,16 +89,21 @@ partition::LearnerConfig learner_config(const TrainConfig& c,
   return l;
 }
 
-// Resolves the estimator and the task's default discount and writes the
-// resolved choices back, so that the run's config.json says exactly what ran.
-estimator::EstimatorSpec resolve(TrainConfig& c, const env::VecEnv& venv) {
-  if (c.gamma < 0) c.gamma = venv.env(0).default_discount();
-  estimator::EstimatorSpec s = estimator::resolve_estimator(
+// The specification with the estimator's and the task's choices made, so
+// that the run's config.json says exactly what ran.
+RunSpec resolved(RunSpec c, const env::VecEnv& venv) {
+  if (!c.gamma) c.gamma = venv.env(0).default_discount();
+  const estimator::EstimatorSpec s = estimator::resolve_estimator(
       c.estimator, c.subspaces, c.baseline, c.covariance, static_cast<int>(venv.act_dim()));
   c.subspaces = s.subspaces;
-  c.baseline = estimator::baseline_name(s.baseline);
-  c.covariance = policy::covariance_name(s.covariance);
-  return s;
+  c.baseline = s.baseline;
+  c.covariance = s.covariance;
+  return c;
+}
+
+estimator::EstimatorSpec estimator_of(const RunSpec& c, Index act_dim) {
+  return estimator::resolve_estimator(c.estimator, c.subspaces, c.baseline, c.covariance,
+                                      static_cast<int>(act_dim));
 }
 
 // 1 - Var[target - prediction] / Var[target] over two array expressions of
@@ -117,23 +118,24 @@ double explained_variance(const Target& target, const Prediction& prediction) {
 
 }  // namespace
 
-Trainer::Trainer(TrainConfig config, dist::Communicator* comm)
-    : comm_(or_single(comm)),
-      config_(validated(with_ranks(std::move(config), *comm_))),
-      venv_(
-          env::env_factory(config_.env, parse_args(config_.env_args)), config_.num_envs,
-          config_.threads, config_.seed,
-          static_cast<std::uint64_t>(comm_->rank()) * static_cast<std::uint64_t>(config_.num_envs)),
-      spec_(resolve(config_, venv_)),
+Trainer::Trainer(RunSpec spec, dist::Communicator* comm)
+    : Trainer(validated(with_ranks(std::move(spec), *or_single(comm))), or_single(comm), 0) {}
+
+Trainer::Trainer(RunSpec&& spec, dist::Communicator* comm, int)
+    : comm_(comm),
+      venv_(env::env_factory(spec.env, parse_args(spec.env_arg)), spec.envs, spec.threads,
+            spec.seed,
+            static_cast<std::uint64_t>(comm_->rank()) * static_cast<std::uint64_t>(spec.envs)),
+      config_(resolved(std::move(spec), venv_)),
+      spec_(estimator_of(config_, venv_.act_dim())),
       policy_(policy_config(config_, venv_.obs_dim(), venv_.act_dim(), spec_.covariance),
               initial_partition(spec_, venv_)),
-      value_net_(venv_.obs_dim(), to_index(config_.value_hidden), 1,
-                 nn::parse_activation(config_.activation)),
+      value_net_(venv_.obs_dim(), to_index(config_.value_hidden), 1, config_.activation),
       value_params_(Vector::Zero(value_net_.num_params())),
       policy_adam_(policy_.num_params(), {.epsilon = config_.adam_epsilon}),
       value_adam_(value_net_.num_params(), {.epsilon = config_.adam_epsilon}),
       obs_norm_(venv_.obs_dim(), config_.obs_clip),
-      reward_scaler_(config_.num_envs, config_.gamma, config_.reward_clip),
+      reward_scaler_(config_.envs, *config_.gamma, config_.reward_clip),
       rng_(config_.seed,
            kTrainStream + kTrainStreamPerRank * static_cast<std::uint64_t>(comm_->rank())),
       obs_sync_(venv_.obs_dim()),
@@ -148,7 +150,7 @@ Trainer::Trainer(TrainConfig config, dist::Communicator* comm)
     cc.state_hidden = to_index(config_.critic_hidden);
     cc.deep_hidden = to_index(config_.critic_hidden);
     cc.n_fm = config_.critic_fm;
-    cc.activation = nn::parse_activation(config_.activation);
+    cc.activation = config_.activation;
     critic_ = std::make_unique<critic::WideDeepCritic>(cc);
     critic_params_.setZero(critic_->num_params());
     critic_->init(critic_params_.data(), init);
@@ -162,8 +164,8 @@ Trainer::Trainer(TrainConfig config, dist::Communicator* comm)
     critic_fitter_->use_pool(&venv_.pool());
     critic_fitter_->use_communicator(comm_);
     // Held across iterations: its buffers keep their size.
-    action_value_ = std::make_unique<estimator::CriticActionValue>(
-        *critic_, critic_params_, estimator::parse_hessian_statistic(config_.partition_statistic));
+    action_value_ = std::make_unique<estimator::CriticActionValue>(*critic_, critic_params_,
+                                                                   config_.partition_statistic);
   }
   if (critic_) {
     const Index slots = static_cast<Index>(config_.critic_replay) * config_.batch_size();
@@ -176,7 +178,7 @@ Trainer::Trainer(TrainConfig config, dist::Communicator* comm)
                                                              learner_config(config_, spec_));
   }
 
-  const Index n = config_.num_envs, steps = config_.steps_per_env(), batch = config_.batch_size();
+  const Index n = config_.envs, steps = config_.steps_per_env(), batch = config_.batch_size();
   const Index obs_dim = venv_.obs_dim(), act_dim = venv_.act_dim();
   const Index k = policy_.partition().num_blocks();
   const Index mb = config_.minibatch_size();
@@ -286,7 +288,7 @@ void Trainer::collect_rollout(IterationStats& stats) {
     normalize_current_obs();
     started_ = true;
   }
-  const Index n = config_.num_envs;
+  const Index n = config_.envs;
   resize_block_buffers();
   episode_returns_.clear();
   Lap lap;
@@ -342,8 +344,8 @@ void Trainer::collect_rollout(IterationStats& stats) {
 
 void Trainer::compute_advantages() {
   compute_gae({&rewards_, &values_, &final_values_, &terminated_, &truncated_, &last_values_},
-              config_.gamma, config_.gae_lambda, advantages_, returns_);
-  const Index n = config_.num_envs;
+              *config_.gamma, config_.gae_lambda, advantages_, returns_);
+  const Index n = config_.envs;
   for (Index t = 0; t < advantages_.cols(); ++t)
     for (Index e = 0; e < n; ++e) {
       adv_flat_[t * n + e] = static_cast<Scalar>(advantages_(e, t));
@@ -771,7 +773,7 @@ std::unique_ptr<Trainer> Trainer::from_checkpoint(const io::Checkpoint& ck,
                                                   dist::Communicator* comm) {
   comm = or_single(comm);
   const auto& cfg_bytes = ck.get("config");
-  TrainConfig config;
+  RunSpec config;
   try {
     from_json(nlohmann::json::parse(cfg_bytes.begin(), cfg_bytes.end()), config);
   } catch (const nlohmann::json::exception& e) {

@@ -134,9 +134,9 @@ const char* critic_kind_name(CriticKind k) {
 
 VarianceReport measure_variance(const std::string& env_id, const env::QuadraticTask& task,
                                 const VarianceConfig& config) {
-  POSA_REQUIRE(config.repeats >= 2, "--repeats must be at least 2");
-  POSA_REQUIRE(config.batch >= 1, "--batch must be at least 1");
-  POSA_REQUIRE(!config.estimators.empty(), "--estimators must name at least one estimator");
+  POSA_REQUIRE(config.repeats >= 2, "repeats must be at least 2");
+  POSA_REQUIRE(config.batch >= 1, "batch must be at least 1");
+  POSA_REQUIRE(!config.estimators.empty(), "estimators must name at least one estimator");
   const Index m = task.m();
   const Index n = config.batch;
 
@@ -198,7 +198,7 @@ VarianceReport measure_variance(const std::string& env_id, const env::QuadraticT
       break;
     }
     case CriticKind::kFitted: {
-      POSA_REQUIRE(config.fit_samples >= 64, "--fit-samples must be at least 64");
+      POSA_REQUIRE(config.fit_samples >= 64, "fit_samples must be at least 64");
       critic::WideDeepConfig cc;
       cc.obs_dim = m;
       cc.act_dim = m;
@@ -233,9 +233,9 @@ VarianceReport measure_variance(const std::string& env_id, const env::QuadraticT
   report.critic = critic_kind_name(config.critic);
   double ppo_var = std::nan("");
   for (size_t which = 0; which < config.estimators.size(); ++which) {
-    const std::string& name = config.estimators[which];
-    const EstimatorSpec spec =
-        resolve_estimator(name, config.subspaces, "", "", static_cast<int>(m));
+    const Preset preset = config.estimators[which];
+    const EstimatorSpec spec = resolve_estimator(preset, config.subspaces, std::nullopt,
+                                                 std::nullopt, static_cast<int>(m));
     Partition part = Partition::single_block(static_cast<int>(m));
     if (spec.source == PartitionSource::kFixed) {
       if (spec.fixed_k != 1) part = Partition::singletons(static_cast<int>(m));
@@ -305,7 +305,7 @@ VarianceReport measure_variance(const std::string& env_id, const env::QuadraticT
     const VectorD mean_g = sum / reps;
     const double trace_cov = std::max(0.0, (sum_sq - reps * mean_g.squaredNorm()) / (reps - 1.0));
     EstimatorVariance e;
-    e.name = name;
+    e.name = preset_name(preset);
     e.subspaces = static_cast<int>(k);
     e.partition = part.to_string();
     e.baseline = baseline_name(spec.baseline);
@@ -314,7 +314,7 @@ VarianceReport measure_variance(const std::string& env_id, const env::QuadraticT
     e.bias_rel = (mean_g - g_true).norm() / g_norm;
     e.bias_se = std::sqrt(trace_cov / reps) / g_norm;
     e.var_rel = sum_err / reps / (g_norm * g_norm);
-    if (name == "ppo") ppo_var = e.var_rel;
+    if (preset == Preset::kPpo) ppo_var = e.var_rel;
     report.estimators.push_back(e);
   }
   for (auto& e : report.estimators) e.var_ratio_to_ppo = e.var_rel / ppo_var;

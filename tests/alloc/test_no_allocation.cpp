@@ -78,20 +78,20 @@ struct Case {
 // Allocations made by one training iteration once the buffers have their
 // final sizes (the critic's replay is full), for a run of the given shape.
 long allocations_per_iteration(const Case& run, Shape shape) {
-  TrainConfig c;
+  RunSpec c;
   c.env = run.env;
-  c.estimator = run.estimator;
-  c.subspaces = run.subspaces;
-  c.baseline = run.baseline;
-  c.num_envs = 2;
+  algo::set_setting(c, "estimator", run.estimator);
+  algo::set_setting(c, "subspaces", run.subspaces);
+  algo::set_setting(c, "baseline", run.baseline);
+  c.envs = 2;
   c.threads = 2;
-  c.steps_per_iteration = shape.steps_per_env * c.num_envs;
+  c.steps_per_iteration = shape.steps_per_env * c.envs;
   c.minibatches = 4;
   c.epochs = shape.epochs;
   c.critic_epochs = shape.critic_epochs;
   c.critic_minibatches = 4;
   c.partition_warmup = 0;
-  c.total_steps = 8L * c.steps_per_iteration;
+  c.steps = 8L * c.steps_per_iteration;
   Trainer trainer(c);
   for (int i = 0; i <= c.critic_replay; ++i) trainer.iterate();
   const long before = g_allocations.load();

@@ -79,17 +79,16 @@ void expect_identical_on_all_ranks(const std::vector<double>& mine, const std::s
   }
 }
 
-algo::TrainConfig small_config(const std::string& env, const std::string& estimator,
-                               int iterations) {
-  algo::TrainConfig c;
+algo::RunSpec small_config(const std::string& env, const std::string& estimator, int iterations) {
+  algo::RunSpec c;
   c.env = env;
-  c.estimator = estimator;
-  c.num_envs = 2;
+  algo::set_setting(c, "estimator", estimator);
+  c.envs = 2;
   c.threads = 1;
   c.steps_per_iteration = 512;  // over all ranks
   c.minibatches = 4;
   c.epochs = 2;
-  c.total_steps = 512L * iterations;
+  c.steps = 512L * iterations;
   c.seed = 11;
   c.critic_epochs = 2;
   c.critic_minibatches = 4;
@@ -205,7 +204,7 @@ class RanksStayIdentical : public ::testing::TestWithParam<Case> {};
 
 TEST_P(RanksStayIdentical, AfterEveryIteration) {
   algo::Trainer t(small_config(GetParam().env, GetParam().estimator, 4), &comm());
-  EXPECT_EQ(t.config().ranks, comm().size());
+  EXPECT_EQ(t.spec().ranks, comm().size());
   for (int it = 0; it < 4; ++it) {
     const algo::IterationStats s = t.iterate();
     expect_identical_on_all_ranks(shared_state(t), "iteration " + std::to_string(it + 1));
@@ -231,7 +230,7 @@ INSTANTIATE_TEST_SUITE_P(Mpi, RanksStayIdentical,
                          });
 
 TEST(Mpi, ResumedRunMatchesAnUninterruptedOne) {
-  const algo::TrainConfig c = small_config("Hopper-v4", "asdg", 5);
+  const algo::RunSpec c = small_config("Hopper-v4", "asdg", 5);
   algo::Trainer straight(c, &comm());
   while (!straight.done()) straight.iterate();
 
@@ -280,22 +279,22 @@ TEST(Mpi, LearnsLikeOneProcessWithAllTheEnvironments) {
   // all environments), 4 seeds each. The single-process runs are shared
   // out over the ranks and their results gathered.
   const int seeds = 4;
-  algo::TrainConfig c;
+  algo::RunSpec c;
   c.env = "Quadratic-m10-k2";
-  c.estimator = "ppo";
+  algo::set_setting(c, "estimator", "ppo");
   c.threads = 1;
-  c.total_steps = 30 * 2048;
+  c.steps = 30 * 2048;
   std::vector<double> distributed, single(static_cast<size_t>(seeds), 0.0);
   for (int s = 1; s <= seeds; ++s) {
     c.seed = static_cast<std::uint64_t>(s);
-    c.num_envs = 2;
+    c.envs = 2;
     algo::Trainer t(c, &comm());
     distributed.push_back(final_return(t));
   }
   for (int s = 1; s <= seeds; ++s) {
     if ((s - 1) % comm().size() != comm().rank()) continue;
     c.seed = static_cast<std::uint64_t>(s);
-    c.num_envs = 2 * comm().size();
+    c.envs = 2 * comm().size();
     algo::Trainer t(c);
     single[static_cast<size_t>(s - 1)] = final_return(t);
   }

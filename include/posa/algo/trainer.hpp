@@ -10,7 +10,7 @@
 #include <functional>
 #include <memory>
 
-#include "posa/algo/config.hpp"
+#include "posa/algo/spec.hpp"
 #include "posa/critic/wide_deep.hpp"
 #include "posa/dist/communicator.hpp"
 #include "posa/dist/stats_sync.hpp"
@@ -66,7 +66,7 @@ struct IterationStats {
   // before it saw the batch (a held-out figure).
   double critic_loss = 0.0, critic_explained_variance = 0.0;
   int critic_epochs = 0;        // epochs the critic's fit kept (early stopping)
-  double baseline_scale = 1.0;  // c of the baselines c Q (TrainConfig::critic_shrink)
+  double baseline_scale = 1.0;  // c of the baselines c Q (RunSpec::critic_shrink)
   int subspaces = 1;
   std::string partition;
   PhaseTimes times;
@@ -83,8 +83,9 @@ struct IterationStats {
 class Trainer {
  public:
   // comm: the ranks of a distributed run (null: this process alone). The
-  // configuration's `ranks` becomes comm's size.
-  explicit Trainer(TrainConfig config, dist::Communicator* comm = nullptr);
+  // specification's `ranks` becomes comm's size; its unset settings are
+  // resolved (the preset's and the task's choices).
+  explicit Trainer(RunSpec spec, dist::Communicator* comm = nullptr);
   // The pool jobs hold `this`.
   Trainer(const Trainer&) = delete;
   Trainer& operator=(const Trainer&) = delete;
@@ -93,7 +94,7 @@ class Trainer {
   static std::unique_ptr<Trainer> from_checkpoint(const io::Checkpoint& checkpoint,
                                                   dist::Communicator* comm = nullptr);
 
-  [[nodiscard]] const TrainConfig& config() const { return config_; }
+  [[nodiscard]] const RunSpec& spec() const { return config_; }
   [[nodiscard]] long iteration() const { return iteration_; }
   [[nodiscard]] long total_steps() const { return total_steps_; }
   [[nodiscard]] bool done() const { return iteration_ >= config_.num_iterations(); }
@@ -141,9 +142,12 @@ class Trainer {
   // Distributed runs: the normalisers' merge and the logged statistics.
   void synchronize(IterationStats& stats, double episode_return_sum);
 
+  // spec: validated, with its ranks set.
+  Trainer(RunSpec&& spec, dist::Communicator* comm, int);
+
   dist::Communicator* comm_;
-  TrainConfig config_;
   env::VecEnv venv_;
+  const RunSpec config_;  // resolved
   estimator::EstimatorSpec spec_;
   policy::GaussianPolicy policy_;
   nn::Mlp value_net_;

@@ -1,17 +1,36 @@
 #pragma once
 // The four estimator presets of ESTIMATORS.md as one specification of the
 // unified per-block surrogate: which partition, which baseline, which
-// covariance. Every part can be overridden, so an ablation is one flag away.
+// covariance. Every part can be overridden, so an ablation is one setting
+// away.
 
+#include <optional>
 #include <string>
 
 #include "posa/policy/gaussian_policy.hpp"
 
 namespace posa::estimator {
 
+enum class Preset { kPpo, kGadb, kAdfb, kAsdg };
+const char* preset_name(Preset p);  // "ppo", "gadb", "adfb", "asdg"
+// An Error naming `name` and the presets for anything else.
+Preset parse_preset(const std::string& name);
+
 enum class Baseline { kNone, kRb, kStein };
 Baseline parse_baseline(const std::string& name);  // "none", "rb" or "stein"
 const char* baseline_name(Baseline b);
+
+// The number of action blocks K asked for: a count, learned (auto), or the
+// task's known partition (true).
+struct Subspaces {
+  enum class Kind { kCount, kAuto, kTrue };
+  Kind kind = Kind::kCount;
+  int count = 1;  // K, for kCount
+  bool operator==(const Subspaces&) const = default;
+};
+std::string to_string(const Subspaces& s);  // "3", "auto" or "true"
+// Parses "K", "auto" or "true"; an Error naming the text otherwise.
+Subspaces parse_subspaces(const std::string& text);
 
 // Where the partition comes from.
 enum class PartitionSource {
@@ -21,8 +40,8 @@ enum class PartitionSource {
 };
 
 struct EstimatorSpec {
-  std::string preset;     // ppo, gadb, adfb or asdg
-  std::string subspaces;  // as resolved: "1", "<m>", "<K>", "auto" or "true"
+  Preset preset = Preset::kPpo;
+  Subspaces subspaces;  // as resolved: 1, m, K, auto or true
   PartitionSource source = PartitionSource::kFixed;
   int fixed_k = 1;  // K of a fixed partition or of a learned one with fixed K; 0 = auto
   Baseline baseline = Baseline::kNone;
@@ -36,12 +55,10 @@ struct EstimatorSpec {
 // The preset names, for help texts and errors.
 const char* preset_names();
 
-// Resolves preset `name` for an action space of act_dim dims with the
-// overrides (empty = the preset's choice): subspaces "K", "auto" or "true";
-// baseline "none" | "rb" | "stein"; covariance "diag" | "block". Errors name
-// the bad value and the allowed ones.
-EstimatorSpec resolve_estimator(const std::string& name, const std::string& subspaces,
-                                const std::string& baseline, const std::string& covariance,
-                                int act_dim);
+// Resolves `preset` for an action space of act_dim dims with the overrides
+// (unset = the preset's choice). An Error names a K outside 1..act_dim.
+EstimatorSpec resolve_estimator(Preset preset, std::optional<Subspaces> subspaces,
+                                std::optional<Baseline> baseline,
+                                std::optional<policy::Covariance> covariance, int act_dim);
 
 }  // namespace posa::estimator

@@ -11,6 +11,7 @@
 
 #include "posa/env/normalize.hpp"
 #include "posa/env/quadratic.hpp"
+#include "posa/estimator/preset.hpp"
 #include "posa/policy/gaussian_policy.hpp"
 
 namespace posa::estimator {
@@ -24,12 +25,12 @@ CriticKind parse_critic_kind(const std::string& name);  // oracle, fitted, wrong
 const char* critic_kind_name(CriticKind k);
 
 struct VarianceConfig {
-  std::vector<std::string> estimators{"ppo", "gadb", "adfb", "asdg"};
+  std::vector<Preset> estimators{Preset::kPpo, Preset::kGadb, Preset::kAdfb, Preset::kAsdg};
   CriticKind critic = CriticKind::kOracle;
   int repeats = 1000;  // independent action draws (gradient estimates) per estimator
   int batch = 64;      // fixed states; one action each per draw
   std::uint64_t seed = 1;
-  std::string subspaces;  // override for every estimator (empty: each preset's own)
+  std::optional<Subspaces> subspaces;  // override for every estimator (unset: each preset's own)
   // The fitted critic: samples drawn from the policy on fresh states.
   int fit_samples = 16384;
   int fit_epochs = 30;

@@ -1,0 +1,191 @@
+// The run specification: each setting declared once, read and written the
+// same way on a command line, in a config file and in config.json.
+
+#include <gtest/gtest.h>
+
+#include <map>
+#include <nlohmann/json.hpp>
+
+#include "error_matchers.hpp"
+#include "posa/algo/spec.hpp"
+#include "posa/core/error.hpp"
+
+namespace posa::algo {
+namespace {
+
+using testing::expect_error;
+
+// Two valid values of every setting, different from each other.
+const std::map<std::string, std::pair<std::string, std::string>>& two_values() {
+  static const std::map<std::string, std::pair<std::string, std::string>> v{
+      {"env", {"Hopper-v4", "Walker2d-v4"}},
+      {"env_arg", {"state=zero", "horizon=50"}},
+      {"estimator", {"asdg", "gadb"}},
+      {"seed", {"3", "18446744073709551615"}},
+      {"steps", {"4096", "9223372036854775807"}},
+      {"envs", {"2", "8"}},
+      {"threads", {"1", "2"}},
+      {"checkpoint_every", {"1", "5"}},
+      {"steps_per_iteration", {"1024", "4096"}},
+      {"epochs", {"3", "10"}},
+      {"minibatches", {"4", "32"}},
+      {"learning_rate", {"0.001", "3e-4"}},
+      {"anneal_lr", {"true", "false"}},
+      {"gamma", {"0.9", "0"}},
+      {"gae_lambda", {"0.9", "1"}},
+      {"clip", {"0.1", "0.3"}},
+      {"clip_value", {"false", "true"}},
+      {"value_coef", {"0.25", "1"}},
+      {"entropy_coef", {"0", "0.01"}},
+      {"max_grad_norm", {"0.5", "1"}},
+      {"adam_epsilon", {"1e-8", "1e-5"}},
+      {"normalize_obs", {"false", "true"}},
+      {"scale_reward", {"false", "true"}},
+      {"obs_clip", {"5", "10"}},
+      {"reward_clip", {"5", "10"}},
+      {"policy_hidden", {"32", "256,256"}},
+      {"value_hidden", {"32,32", "256"}},
+      {"activation", {"relu", "tanh"}},
+      {"init_log_std", {"-0.5", "0"}},
+      {"subspaces", {"2", "auto"}},
+      {"baseline", {"stein", "rb"}},
+      {"covariance", {"block", "diag"}},
+      {"critic_hidden", {"32", "64,64"}},
+      {"critic_fm", {"4", "8"}},
+      {"critic_epochs", {"2", "5"}},
+      {"critic_minibatches", {"8", "32"}},
+      {"critic_lr", {"3e-4", "0.001"}},
+      {"critic_weight_decay", {"0", "1e-4"}},
+      {"critic_replay", {"1", "4"}},
+      {"critic_holdout", {"0", "0.2"}},
+      {"critic_shrink", {"false", "true"}},
+      {"partition_method", {"spectral", "greedy"}},
+      {"partition_auto_rule", {"components", "linkage"}},
+      {"partition_tau", {"1.5", "3"}},
+      {"partition_smoothing", {"0", "0.5"}},
+      {"partition_warmup", {"0", "7"}},
+      {"partition_patience", {"1", "4"}},
+      {"partition_statistic", {"mean-of-abs", "abs-of-mean"}},
+  };
+  return v;
+}
+
+TEST(RunSpec, EverySettingHasOneNameAFlagADocAndTwoTestValues) {
+  for (const Setting& s : settings()) {
+    EXPECT_FALSE(s.doc.empty()) << s.name;
+    EXPECT_FALSE(s.type.empty()) << s.name;
+    EXPECT_EQ(find_setting(s.name), &s);
+    EXPECT_EQ(find_setting(s.flag().substr(2)), &s) << s.flag();
+    EXPECT_EQ(two_values().count(std::string(s.name)), 1u) << s.name << " has no test values";
+  }
+  EXPECT_EQ(two_values().size(), settings().size());
+  EXPECT_EQ(find_setting("lr"), nullptr);
+  EXPECT_EQ(find_setting("learning-rate")->name, "learning_rate");
+}
+
+// Text in, the same text out; JSON out and back in, the same value.
+TEST(RunSpec, EverySettingRoundTripsThroughTextAndJson) {
+  for (const Setting& s : settings()) {
+    for (const std::string& value : {two_values().at(std::string(s.name)).first,
+                                     two_values().at(std::string(s.name)).second}) {
+      RunSpec spec;
+      if (s.repeatable) spec.env_arg.clear();
+      s.set(spec, value);
+      const std::string text = s.text(spec);
+      RunSpec again;
+      if (s.repeatable) again.env_arg.clear();
+      s.set(again, text);
+      EXPECT_EQ(s.text(again), text) << s.name << " = " << value;
+      const nlohmann::json j = spec;
+      RunSpec read;
+      from_json(j, read);
+      EXPECT_EQ(s.text(read), text) << s.name << " = " << value << " via " << j[s.name];
+    }
+  }
+}
+
+TEST(RunSpec, ListsAndOptionalsReadAsWritten) {
+  RunSpec spec;
+  set_setting(spec, "policy_hidden", "256, 128");
+  EXPECT_EQ(spec.policy_hidden, (Sizes{256, 128}));
+  set_setting(spec, "env_arg", "state=zero");
+  set_setting(spec, "env-arg", "horizon=50");  // each occurrence adds
+  EXPECT_EQ(spec.env_arg, (Strings{"state=zero", "horizon=50"}));
+  EXPECT_FALSE(spec.gamma.has_value());
+  set_setting(spec, "gamma", "0.5");
+  EXPECT_EQ(spec.gamma, 0.5);
+  set_setting(spec, "gamma", "");  // back to the task's
+  EXPECT_FALSE(spec.gamma.has_value());
+  set_setting(spec, "subspaces", "true");
+  EXPECT_EQ(spec.subspaces->kind, estimator::Subspaces::Kind::kTrue);
+  const nlohmann::json j = RunSpec{};
+  EXPECT_TRUE(j["gamma"].is_null());
+  EXPECT_TRUE(j["subspaces"].is_null());
+  EXPECT_EQ(j["format"], kRunSpecFormat);
+}
+
+TEST(RunSpec, BadValuesNameTheSettingNotAFlag) {
+  RunSpec spec;
+  expect_error([&] { set_setting(spec, "learning_rate", "fast"); },
+               {"learning_rate: 'fast' is not a number"});
+  expect_error([&] { set_setting(spec, "learning_rate", "0"); },
+               {"learning_rate must be positive, got 0"});
+  expect_error([&] { set_setting(spec, "envs", "0"); }, {"envs must lie in [1, 4096], got 0"});
+  expect_error([&] { set_setting(spec, "clip", "1"); }, {"clip must lie in (0, 1)"});
+  expect_error([&] { set_setting(spec, "steps", "99999999999999999999"); }, {"out of range"});
+  expect_error([&] { set_setting(spec, "steps", "-5"); }, {"steps must be at least 1"});
+  expect_error([&] { set_setting(spec, "estimator", "reinforce"); },
+               {"estimator: 'reinforce' is not one of ppo,gadb,adfb,asdg"});
+  expect_error([&] { set_setting(spec, "policy_hidden", "64,0"); },
+               {"policy_hidden must be positive, got 0"});
+  expect_error([&] { set_setting(spec, "anneal_lr", "maybe"); }, {"anneal_lr", "true or false"});
+  expect_error([&] { set_setting(spec, "subspaces", "0"); }, {"subspaces"});
+  expect_error([&] { set_setting(spec, "lr", "1"); }, {"unknown setting 'lr'"});
+  spec = RunSpec{};
+  spec.envs = 8;
+  spec.steps_per_iteration = 4;
+  expect_error([&] { spec.validate(); }, {"steps_per_iteration (4) must be at least envs (8)"});
+  spec = RunSpec{};
+  spec.minibatches = 5000;
+  expect_error([&] { spec.validate(); }, {"minibatches (5000)", "2048"});
+}
+
+// config.json of posa before the settings table (format 1) reads into the
+// same specification; unknown keys and newer formats are refused.
+TEST(RunSpec, ReadsConfigurationsOfFormatOne) {
+  const nlohmann::json old = {{"env", "Hopper-v4"},     {"env_args", {"horizon=100"}},
+                              {"estimator", "asdg"},    {"seed", 4},
+                              {"total_steps", 20480},   {"num_envs", 2},
+                              {"learning_rate", 0.001}, {"gamma", 0.99},
+                              {"subspaces", "auto"},    {"baseline", "rb"},
+                              {"covariance", "block"},  {"ranks", 1},
+                              {"activation", "tanh"},   {"version", "0.1.0"}};
+  RunSpec spec;
+  from_json(old, spec);
+  EXPECT_EQ(spec.steps, 20480);
+  EXPECT_EQ(spec.envs, 2);
+  EXPECT_EQ(spec.env_arg, (Strings{"horizon=100"}));
+  EXPECT_EQ(spec.estimator, estimator::Preset::kAsdg);
+  EXPECT_EQ(spec.subspaces->kind, estimator::Subspaces::Kind::kAuto);
+  EXPECT_EQ(spec.critic_holdout, 0.0);  // before the held-out set existed
+  EXPECT_FALSE(spec.critic_shrink);
+  nlohmann::json unset = old;
+  unset["gamma"] = -1.0;
+  unset["baseline"] = "";
+  from_json(unset, spec);
+  EXPECT_FALSE(spec.gamma.has_value());
+  EXPECT_FALSE(spec.baseline.has_value());
+
+  nlohmann::json bad = RunSpec{};
+  bad["total_steps"] = 5;  // a format 1 name in a format 2 file
+  expect_error([&] { from_json(bad, spec); }, {"unknown configuration key 'total_steps'"});
+  bad = RunSpec{};
+  bad["format"] = kRunSpecFormat + 1;
+  expect_error([&] { from_json(bad, spec); }, {"format 3", "newer"});
+  bad = RunSpec{};
+  bad["epochs"] = "ten";
+  expect_error([&] { from_json(bad, spec); }, {"epochs", "not an integer"});
+}
+
+}  // namespace
+}  // namespace posa::algo
