@@ -23,8 +23,8 @@
 
 #include "commands.hpp"
 #include "plot.hpp"
+#include "posa/algo/saved_policy.hpp"
 #include "posa/algo/spec.hpp"
-#include "posa/algo/trainer.hpp"
 #include "posa/analysis/runs.hpp"
 #include "posa/core/error.hpp"
 #include "posa/env/registry.hpp"
@@ -185,9 +185,8 @@ RunState inspect(const Pair& p, const CompareOptions& opt) {
   // Resumable only if the log holds every row up to the checkpoint (a log
   // that lost rows the checkpoint covers cannot be completed: start over).
   try {
-    const auto trainer =
-        algo::Trainer::from_checkpoint(io::Checkpoint::read(p.dir / "checkpoint.posa"));
-    return trainer->iteration() <= rows ? RunState::kResumable : RunState::kFresh;
+    const long iteration = algo::read_policy(p.dir).iteration;
+    return iteration <= rows ? RunState::kResumable : RunState::kFresh;
   } catch (const std::exception&) {
     return RunState::kFresh;
   }

@@ -7,8 +7,9 @@
 #include <nlohmann/json.hpp>
 
 #include "commands.hpp"
-#include "posa/algo/trainer.hpp"
+#include "posa/algo/saved_policy.hpp"
 #include "posa/core/error.hpp"
+#include "posa/env/registry.hpp"
 #include "posa/io/checkpoint.hpp"
 
 namespace posa::cli {
@@ -23,15 +24,12 @@ struct EvalOptions {
 };
 
 int run_eval(const EvalOptions& opt) {
-  const std::filesystem::path ck = std::filesystem::path(opt.run) / "checkpoint.posa";
-  POSA_REQUIRE(std::filesystem::exists(ck), "--run " + opt.run + ": no checkpoint.posa there");
-  const auto trainer = algo::Trainer::from_checkpoint(io::Checkpoint::read(ck));
-  const algo::RunSpec& cfg = trainer->spec();
+  algo::SavedPolicy saved = algo::read_policy(std::filesystem::path(opt.run));
+  const algo::RunSpec& cfg = saved.spec;
   env::EnvArgs args;
   for (const auto& a : cfg.env_arg) env::parse_env_arg(a, args);
   auto e = env::make_env(cfg.env, args);
-  env::ObsNormalizer norm = trainer->obs_normalizer();
-  const policy::GaussianPolicy& pi = trainer->policy();
+  const policy::GaussianPolicy& pi = saved.policy;
   policy::GaussianPolicy::Workspace ws;
   MatrixD obs(e->obs_dim(), 1);
   Matrix obs_f, action, xi;
@@ -44,11 +42,7 @@ int run_eval(const EvalOptions& opt) {
     double ret = 0.0;
     int len = 0;
     for (;;) {
-      if (cfg.normalize_obs) {
-        norm.normalize(obs, obs_f, false);
-      } else {
-        obs_f = obs.cast<Scalar>();
-      }
+      saved.observe(obs, obs_f);
       if (opt.deterministic) {
         action = pi.mean(obs_f, ws);
       } else {
@@ -82,12 +76,12 @@ int run_eval(const EvalOptions& opt) {
                      {"max", hi},
                      {"returns", returns},
                      {"lengths", lengths},
-                     {"iteration", trainer->iteration()},
-                     {"total_steps", trainer->total_steps()}};
+                     {"iteration", saved.iteration},
+                     {"total_steps", saved.total_steps}};
     std::printf("%s\n", j.dump(2).c_str());
   } else {
     std::printf("%s after %ld steps, %d %s episodes: mean %.2f  std %.2f  min %.2f  max %.2f\n",
-                cfg.env.c_str(), trainer->total_steps(), opt.episodes,
+                cfg.env.c_str(), saved.total_steps, opt.episodes,
                 opt.deterministic ? "deterministic" : "stochastic", mean, std::sqrt(sq), lo, hi);
   }
   return 0;

@@ -9,7 +9,7 @@
 #include <nlohmann/json.hpp>
 
 #include "commands.hpp"
-#include "posa/algo/trainer.hpp"
+#include "posa/algo/saved_policy.hpp"
 #include "posa/core/error.hpp"
 #include "posa/env/quadratic.hpp"
 #include "posa/io/checkpoint.hpp"
@@ -33,14 +33,12 @@ struct VarianceOptions {
 };
 
 int run_variance(const VarianceOptions& opt) {
-  std::unique_ptr<algo::Trainer> trainer;
+  std::optional<algo::SavedPolicy> saved;
   std::string env_id = opt.env;
   std::vector<std::string> env_args = opt.env_args;
   if (!opt.run.empty()) {
-    const std::filesystem::path ck = std::filesystem::path(opt.run) / "checkpoint.posa";
-    POSA_REQUIRE(std::filesystem::exists(ck), "--run " + opt.run + ": no checkpoint.posa there");
-    trainer = algo::Trainer::from_checkpoint(io::Checkpoint::read(ck));
-    const algo::RunSpec& cfg = trainer->spec();
+    saved = algo::read_policy(std::filesystem::path(opt.run));
+    const algo::RunSpec& cfg = saved->spec;
     POSA_REQUIRE(env_id.empty() || env_id == cfg.env,
                  "--env " + env_id + " differs from the run's environment " + cfg.env);
     env_id = cfg.env;
@@ -65,9 +63,9 @@ int run_variance(const VarianceOptions& opt) {
   if (!opt.subspaces.empty()) vc.subspaces = estimator::parse_subspaces(opt.subspaces);
   vc.fit_samples = opt.fit_samples;
   vc.fit_epochs = opt.fit_epochs;
-  if (trainer) {
-    vc.policy = &trainer->policy();
-    if (trainer->spec().normalize_obs) vc.obs_normalizer = &trainer->obs_normalizer();
+  if (saved) {
+    vc.policy = &saved->policy;
+    if (saved->spec.normalize_obs) vc.obs_normalizer = &saved->obs_norm;
   }
   const estimator::VarianceReport rep = estimator::measure_variance(env_id, task, vc);
 

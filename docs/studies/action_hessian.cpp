@@ -29,11 +29,12 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <filesystem>
 #include <span>
 #include <string>
 #include <vector>
 
-#include "posa/algo/trainer.hpp"
+#include "posa/algo/saved_policy.hpp"
 #include "posa/env/registry.hpp"
 #include "posa/io/bytes.hpp"
 #include "posa/io/checkpoint.hpp"
@@ -103,20 +104,19 @@ int main(int argc, char** argv) {
   const double c = argc > 5 ? std::atof(argv[5]) : 0.5;
   const std::uint64_t seed = argc > 6 ? std::strtoull(argv[6], nullptr, 10) : 1;
 
-  const auto ck = io::Checkpoint::read(run + "/checkpoint.posa");
-  const auto trainer = algo::Trainer::from_checkpoint(ck);
-  const algo::RunSpec& cfg = trainer->spec();
+  const algo::SavedPolicy trained = algo::read_policy(std::filesystem::path(run));
+  const algo::RunSpec& cfg = trained.spec;
   env::EnvArgs args;
   for (const auto& a : cfg.env_arg) env::parse_env_arg(a, args);
   auto env = env::make_env(cfg.env, args);
-  const policy::GaussianPolicy& pi = trainer->policy();
+  const policy::GaussianPolicy& pi = trained.policy;
   const Index m = pi.act_dim();
   const Matrix factor = pi.factor();
   VectorD sigma(m);
   for (Index i = 0; i < m; ++i) sigma[i] = static_cast<double>(factor.row(i).norm());
   const auto truth = env->true_partition();
 
-  Rollout roll(*env, pi, trainer->obs_normalizer(), *cfg.gamma, horizon);
+  Rollout roll(*env, pi, trained.obs_norm, *cfg.gamma, horizon);
   // States: every 25th step of the policy's own episodes.
   std::vector<std::vector<std::uint8_t>> saved;
   std::vector<VectorD> means;

@@ -136,4 +136,21 @@ EstimatorSpec resolve_estimator(Preset preset, std::optional<Subspaces> subspace
   return s;
 }
 
+Partition initial_partition(const EstimatorSpec& estimator, int act_dim,
+                            const std::optional<Partition>& true_partition,
+                            const std::string& env_id) {
+  switch (estimator.source) {
+    case PartitionSource::kFixed:
+      return estimator.fixed_k == 1 ? Partition::single_block(act_dim)
+                                    : Partition::singletons(act_dim);
+    case PartitionSource::kTrue:
+      POSA_REQUIRE(true_partition.has_value(),
+                   "subspaces true: environment " + env_id + " has no known partition");
+      return *true_partition;
+    case PartitionSource::kLearned:
+      break;
+  }
+  return Partition::single_block(act_dim);
+}
+
 }  // namespace posa::estimator

@@ -7,6 +7,7 @@
 #include <optional>
 #include <string>
 
+#include "posa/partition/partition.hpp"
 #include "posa/policy/gaussian_policy.hpp"
 
 namespace posa::estimator {
@@ -60,5 +61,12 @@ const char* preset_names();
 EstimatorSpec resolve_estimator(Preset preset, std::optional<Subspaces> subspaces,
                                 std::optional<Baseline> baseline,
                                 std::optional<policy::Covariance> covariance, int act_dim);
+
+// The partition a run starts from: the fixed one (K = 1 or K = m), the
+// environment's true one (`true_partition`; an Error naming `env_id` when
+// it has none), or K = 1 while a learned partition warms up.
+Partition initial_partition(const EstimatorSpec& estimator, int act_dim,
+                            const std::optional<Partition>& true_partition,
+                            const std::string& env_id);
 
 }  // namespace posa::estimator

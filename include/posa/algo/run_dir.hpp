@@ -1,0 +1,61 @@
+#pragma once
+// A run directory: config.json (the resolved specification), progress.csv
+// (one flushed row per iteration) and checkpoint.posa (written
+// atomically). In a distributed run rank 0 alone reads and writes it: the
+// checkpoint a run resumes from is broadcast to the other ranks, so they
+// need no shared file system.
+
+#include <filesystem>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "posa/algo/spec.hpp"
+#include "posa/algo/stats.hpp"
+#include "posa/dist/communicator.hpp"
+#include "posa/io/progress_log.hpp"
+
+namespace posa::io {
+class Checkpoint;
+}
+
+namespace posa::algo {
+
+class Trainer;
+
+// The columns of progress.csv and one iteration's row, formatted.
+const std::vector<std::string>& progress_columns();
+std::vector<std::string> progress_row(const IterationStats& stats);
+
+// The directory a run of `spec` goes to when none is given:
+// runs/<env>-<estimator>-s<seed>.
+std::filesystem::path default_run_dir(const RunSpec& spec);
+
+class RunDirectory {
+ public:
+  // A new run: an Error if `dir` holds one (a checkpoint), unless
+  // `overwrite`, which removes the run's files first.
+  static RunDirectory create(const std::filesystem::path& dir, bool overwrite);
+  // The run in `dir`, to continue: an Error if it has no checkpoint.
+  static RunDirectory open(const std::filesystem::path& dir);
+
+  [[nodiscard]] const std::filesystem::path& path() const { return dir_; }
+  [[nodiscard]] std::filesystem::path checkpoint_path() const { return dir_ / "checkpoint.posa"; }
+
+  // Writes config.json and opens progress.csv: a fresh one, or (resuming
+  // after `resume_after` iterations) the rows up to that iteration kept.
+  void start(const RunSpec& spec, long resume_after);
+  void log(const IterationStats& stats);
+  void save(const io::Checkpoint& checkpoint) const;
+
+ private:
+  explicit RunDirectory(std::filesystem::path dir) : dir_(std::move(dir)) {}
+  std::filesystem::path dir_;
+  std::unique_ptr<io::ProgressLog> progress_;
+};
+
+// The trainer of the run saved in `dir`: rank 0 reads its checkpoint and
+// broadcasts it (a collective; every rank passes the same dir).
+std::unique_ptr<Trainer> resume_trainer(const std::filesystem::path& dir, dist::Communicator& comm);
+
+}  // namespace posa::algo

@@ -1,0 +1,62 @@
+#include "posa/algo/loop.hpp"
+
+#include <csignal>
+
+#include "posa/core/error.hpp"
+#include "posa/io/checkpoint.hpp"
+
+namespace posa::algo {
+namespace {
+
+std::atomic<bool> g_stop{false};
+std::atomic<bool> g_installed{false};
+
+extern "C" void on_stop_signal(int) {
+  g_stop.store(true);
+}
+
+using Handler = void (*)(int);
+Handler g_previous_int = SIG_DFL, g_previous_term = SIG_DFL;
+
+// A collective: every rank checkpoints, rank 0 writes.
+void save(const Trainer& trainer, const RunDirectory* dir) {
+  const io::Checkpoint ck = trainer.checkpoint();
+  if (dir != nullptr) dir->save(ck);
+}
+
+}  // namespace
+
+StopOnSignals::StopOnSignals() {
+  POSA_REQUIRE(!g_installed.exchange(true), "StopOnSignals is already installed");
+  g_stop.store(false);
+  g_previous_int = std::signal(SIGINT, on_stop_signal);
+  g_previous_term = std::signal(SIGTERM, on_stop_signal);
+}
+
+StopOnSignals::~StopOnSignals() {
+  std::signal(SIGINT, g_previous_int);
+  std::signal(SIGTERM, g_previous_term);
+  g_installed.store(false);
+}
+
+bool StopOnSignals::requested() {
+  return g_stop.load();
+}
+
+LoopEnd run_loop(Trainer& trainer, RunDirectory* dir, const LoopHooks& hooks) {
+  dist::Communicator& comm = trainer.communicator();
+  const RunSpec& spec = trainer.spec();
+  if (trainer.iteration() == 0) save(trainer, dir);
+  const auto stop = [&] { return comm.any(hooks.stop && hooks.stop()); };
+  while (!trainer.done() && !stop()) {
+    const IterationStats s = trainer.iterate();
+    if (dir != nullptr) dir->log(s);
+    if (s.iteration % spec.checkpoint_every == 0 || trainer.done()) save(trainer, dir);
+    if (hooks.after_iteration) hooks.after_iteration(s);
+  }
+  if (trainer.done()) return LoopEnd::kDone;
+  save(trainer, dir);
+  return LoopEnd::kStopped;
+}
+
+}  // namespace posa::algo

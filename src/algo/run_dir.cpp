@@ -1,0 +1,123 @@
+#include "posa/algo/run_dir.hpp"
+
+#include <cmath>
+#include <cstdio>
+#include <nlohmann/json.hpp>
+
+#include "posa/algo/trainer.hpp"
+#include "posa/core/error.hpp"
+#include "posa/io/checkpoint.hpp"
+#include "posa/version.hpp"
+
+namespace posa::algo {
+namespace fs = std::filesystem;
+namespace {
+
+std::string fmt(double v) {
+  if (std::isnan(v)) return "";
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.6g", v);
+  return buf;
+}
+
+}  // namespace
+
+const std::vector<std::string>& progress_columns() {
+  static const std::vector<std::string> c{"iteration",
+                                          "total_steps",
+                                          "wall_s",
+                                          "sps",
+                                          "episode_return_mean",
+                                          "episodes",
+                                          "policy_loss",
+                                          "value_loss",
+                                          "critic_loss",
+                                          "approx_kl",
+                                          "clip_frac",
+                                          "entropy",
+                                          "explained_variance",
+                                          "critic_explained_variance",
+                                          "critic_epochs",
+                                          "baseline_scale",
+                                          "learning_rate",
+                                          "grad_norm",
+                                          "subspaces",
+                                          "partition"};
+  return c;
+}
+
+std::vector<std::string> progress_row(const IterationStats& s) {
+  const bool critic = !std::isnan(s.critic_loss);
+  return {std::to_string(s.iteration),
+          std::to_string(s.total_steps),
+          fmt(s.wall_s),
+          fmt(s.sps),
+          fmt(s.episode_return_mean),
+          std::to_string(s.episodes),
+          fmt(s.policy_loss),
+          fmt(s.value_loss),
+          fmt(s.critic_loss),
+          fmt(s.approx_kl),
+          fmt(s.clip_frac),
+          fmt(s.entropy),
+          fmt(s.explained_variance),
+          fmt(s.critic_explained_variance),
+          s.critic_epochs > 0 || critic ? std::to_string(s.critic_epochs) : "",
+          critic ? fmt(s.baseline_scale) : "",
+          fmt(s.learning_rate),
+          fmt(s.grad_norm),
+          std::to_string(s.subspaces),
+          s.partition};
+}
+
+fs::path default_run_dir(const RunSpec& spec) {
+  return fs::path("runs") / (spec.env + "-" + estimator::preset_name(spec.estimator) + "-s" +
+                             std::to_string(spec.seed));
+}
+
+RunDirectory RunDirectory::create(const fs::path& dir, bool overwrite) {
+  if (overwrite)
+    for (const char* f : {"checkpoint.posa", "progress.csv", "config.json"}) fs::remove(dir / f);
+  POSA_REQUIRE(!fs::exists(dir / "checkpoint.posa"),
+               dir.string() +
+                   " already holds a run: resume it, overwrite it or choose another "
+                   "directory");
+  fs::create_directories(dir);
+  return RunDirectory(dir);
+}
+
+RunDirectory RunDirectory::open(const fs::path& dir) {
+  POSA_REQUIRE(fs::exists(dir / "checkpoint.posa"), dir.string() + ": no checkpoint.posa there");
+  return RunDirectory(dir);
+}
+
+void RunDirectory::start(const RunSpec& spec, long resume_after) {
+  nlohmann::json j = spec;
+  j["version"] = kVersion;
+  const std::string text = j.dump(2) + "\n";
+  io::write_file_atomic(dir_ / "config.json", {text.begin(), text.end()});
+  progress_ =
+      std::make_unique<io::ProgressLog>(dir_ / "progress.csv", progress_columns(), resume_after);
+}
+
+void RunDirectory::log(const IterationStats& stats) {
+  POSA_REQUIRE(progress_ != nullptr, "the run directory has not been started");
+  progress_->write_row(progress_row(stats));
+}
+
+void RunDirectory::save(const io::Checkpoint& checkpoint) const {
+  checkpoint.write(checkpoint_path());
+}
+
+std::unique_ptr<Trainer> resume_trainer(const fs::path& dir, dist::Communicator& comm) {
+  std::vector<std::uint8_t> bytes;
+  const fs::path ck = dir / "checkpoint.posa";
+  if (comm.rank() == 0) {
+    POSA_REQUIRE(fs::exists(ck), dir.string() + ": no checkpoint.posa there");
+    bytes = io::read_file(ck);
+  }
+  comm.broadcast_bytes(bytes);
+  return Trainer::from_checkpoint(io::Checkpoint::decode(bytes, ck.string()), &comm);
+}
+
+}  // namespace posa::algo
