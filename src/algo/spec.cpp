@@ -1,6 +1,5 @@
 #include "posa/algo/spec.hpp"
 
-#include <array>
 #include <charconv>
 #include <cstdlib>
 #include <limits>
@@ -80,53 +79,6 @@ std::vector<std::string> split_list(std::string_view text) {
   return items;
 }
 
-// The names of an enumeration's values.
-template <class E>
-struct Names;
-template <>
-struct Names<estimator::Preset> {
-  static constexpr std::array values{estimator::Preset::kPpo, estimator::Preset::kGadb,
-                                     estimator::Preset::kAdfb, estimator::Preset::kAsdg};
-  static const char* name(estimator::Preset v) { return estimator::preset_name(v); }
-};
-template <>
-struct Names<estimator::Baseline> {
-  static constexpr std::array values{estimator::Baseline::kNone, estimator::Baseline::kRb,
-                                     estimator::Baseline::kStein};
-  static const char* name(estimator::Baseline v) { return estimator::baseline_name(v); }
-};
-template <>
-struct Names<policy::Covariance> {
-  static constexpr std::array values{policy::Covariance::kDiag, policy::Covariance::kBlock};
-  static const char* name(policy::Covariance v) { return policy::covariance_name(v); }
-};
-template <>
-struct Names<nn::Activation> {
-  static constexpr std::array values{nn::Activation::kTanh, nn::Activation::kRelu};
-  static const char* name(nn::Activation v) { return nn::activation_name(v); }
-};
-template <>
-struct Names<partition::SplitMethod> {
-  static constexpr std::array values{
-      partition::SplitMethod::kGreedy, partition::SplitMethod::kAverageLinkage,
-      partition::SplitMethod::kSpectral, partition::SplitMethod::kRecursiveCut};
-  static const char* name(partition::SplitMethod v) { return partition::split_method_name(v); }
-};
-template <>
-struct Names<partition::AutoKRule> {
-  static constexpr std::array values{partition::AutoKRule::kComponents,
-                                     partition::AutoKRule::kLinkage};
-  static const char* name(partition::AutoKRule v) { return partition::auto_k_rule_name(v); }
-};
-template <>
-struct Names<estimator::HessianStatistic> {
-  static constexpr std::array values{estimator::HessianStatistic::kAbsOfMean,
-                                     estimator::HessianStatistic::kMeanOfAbs};
-  static const char* name(estimator::HessianStatistic v) {
-    return estimator::hessian_statistic_name(v);
-  }
-};
-
 // Text and JSON of one type of setting.
 template <class T>
 struct Codec;
@@ -134,23 +86,13 @@ struct Codec;
 template <class E>
 requires std::is_enum_v<E>
 struct Codec<E> {
-  static std::string type() {
-    std::string t;
-    for (E v : Names<E>::values) {
-      if (!t.empty()) t += '|';
-      t += Names<E>::name(v);
-    }
-    return t;
-  }
+  static std::string type() { return choices_of(all_names(E{}), "|"); }
   static E parse(std::string_view name, std::string_view text) {
-    for (E v : Names<E>::values)
-      if (text == Names<E>::name(v)) return v;
-    std::string allowed = type();
-    for (char& c : allowed)
-      if (c == '|') c = ',';
-    bad_value(name, text, "is not one of " + allowed);
+    for (const auto& v : all_names(E{}))
+      if (text == v.name) return v.value;
+    bad_value(name, text, "is not one of " + choices_of(all_names(E{}), ","));
   }
-  static std::string format(E v) { return Names<E>::name(v); }
+  static std::string format(E v) { return name_of(all_names(v), v); }
   static nlohmann::json json(E v) { return format(v); }
   static E from(std::string_view name, const nlohmann::json& j) {
     return parse(name, j.get<std::string>());

@@ -14,15 +14,10 @@ void CriticActionValue::action_gradient(const Eigen::Ref<const Matrix>& obs,
   critic_.action_gradient(params_.data(), obs, act, cache_, grad);
 }
 
-HessianStatistic parse_hessian_statistic(const std::string& name) {
-  if (name == "abs-of-mean") return HessianStatistic::kAbsOfMean;
-  if (name == "mean-of-abs") return HessianStatistic::kMeanOfAbs;
-  throw Error("unknown Hessian statistic '" + name + "' (allowed: abs-of-mean, mean-of-abs)");
-}
-
-const char* hessian_statistic_name(HessianStatistic s) {
-  return s == HessianStatistic::kAbsOfMean ? "abs-of-mean" : "mean-of-abs";
-}
+constexpr NamedValue<HessianStatistic> kStatistics[] = {
+    {HessianStatistic::kAbsOfMean, "abs-of-mean"}, {HessianStatistic::kMeanOfAbs, "mean-of-abs"}};
+POSA_DEFINE_ENUM_NAMES(HessianStatistic, kStatistics, "Hessian statistic", parse_hessian_statistic,
+                       hessian_statistic_name)
 
 void CriticActionValue::hessian_statistic(const Eigen::Ref<const Matrix>& obs,
                                           const Eigen::Ref<const Matrix>& act, MatrixD& h) {

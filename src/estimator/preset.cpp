@@ -6,44 +6,15 @@
 
 namespace posa::estimator {
 
-const char* preset_name(Preset p) {
-  switch (p) {
-    case Preset::kPpo:
-      return "ppo";
-    case Preset::kGadb:
-      return "gadb";
-    case Preset::kAdfb:
-      return "adfb";
-    case Preset::kAsdg:
-      return "asdg";
-  }
-  return "?";
-}
+constexpr NamedValue<Preset> kPresets[] = {{Preset::kPpo, "ppo"},
+                                           {Preset::kGadb, "gadb"},
+                                           {Preset::kAdfb, "adfb"},
+                                           {Preset::kAsdg, "asdg"}};
+POSA_DEFINE_ENUM_NAMES(Preset, kPresets, "estimator", parse_preset, preset_name)
 
-Preset parse_preset(const std::string& name) {
-  for (Preset p : {Preset::kPpo, Preset::kGadb, Preset::kAdfb, Preset::kAsdg})
-    if (name == preset_name(p)) return p;
-  throw Error("unknown estimator '" + name + "' (allowed: " + preset_names() + ")");
-}
-
-Baseline parse_baseline(const std::string& name) {
-  if (name == "none") return Baseline::kNone;
-  if (name == "rb") return Baseline::kRb;
-  if (name == "stein") return Baseline::kStein;
-  throw Error("unknown baseline '" + name + "' (allowed: none, rb, stein)");
-}
-
-const char* baseline_name(Baseline b) {
-  switch (b) {
-    case Baseline::kNone:
-      return "none";
-    case Baseline::kRb:
-      return "rb";
-    case Baseline::kStein:
-      return "stein";
-  }
-  return "?";
-}
+constexpr NamedValue<Baseline> kBaselines[] = {
+    {Baseline::kNone, "none"}, {Baseline::kRb, "rb"}, {Baseline::kStein, "stein"}};
+POSA_DEFINE_ENUM_NAMES(Baseline, kBaselines, "baseline", parse_baseline, baseline_name)
 
 std::string to_string(const Subspaces& s) {
   switch (s.kind) {
@@ -68,39 +39,39 @@ Subspaces parse_subspaces(const std::string& text) {
 }
 
 const char* preset_names() {
-  return "ppo, gadb, adfb, asdg";
+  static const std::string names = choices_of(all_names(Preset{}));
+  return names.c_str();
 }
 
 namespace {
 
-// Each preset's own choices (ESTIMATORS.md).
+// Each preset's own choices (ESTIMATORS.md); a count of 0 blocks is one
+// block per action dimension.
+struct PresetChoices {
+  Preset preset;
+  Subspaces subspaces;
+  Baseline baseline;
+  policy::Covariance covariance;
+};
+constexpr PresetChoices kPresetChoices[] = {
+    {Preset::kPpo, {Subspaces::Kind::kCount, 1}, Baseline::kNone, policy::Covariance::kDiag},
+    {Preset::kGadb, {Subspaces::Kind::kCount, 1}, Baseline::kStein, policy::Covariance::kBlock},
+    {Preset::kAdfb, {Subspaces::Kind::kCount, 0}, Baseline::kRb, policy::Covariance::kDiag},
+    {Preset::kAsdg, {Subspaces::Kind::kAuto, 1}, Baseline::kRb, policy::Covariance::kBlock}};
+
 EstimatorSpec preset_defaults(Preset preset, int act_dim) {
-  using K = Subspaces::Kind;
-  EstimatorSpec s;
-  s.preset = preset;
-  switch (preset) {
-    case Preset::kPpo:
-      s.subspaces = {K::kCount, 1};
-      s.baseline = Baseline::kNone;
-      s.covariance = policy::Covariance::kDiag;
-      break;
-    case Preset::kGadb:
-      s.subspaces = {K::kCount, 1};
-      s.baseline = Baseline::kStein;
-      s.covariance = policy::Covariance::kBlock;
-      break;
-    case Preset::kAdfb:
-      s.subspaces = {K::kCount, act_dim};
-      s.baseline = Baseline::kRb;
-      s.covariance = policy::Covariance::kDiag;
-      break;
-    case Preset::kAsdg:
-      s.subspaces = {K::kAuto, 1};
-      s.baseline = Baseline::kRb;
-      s.covariance = policy::Covariance::kBlock;
-      break;
+  for (const PresetChoices& c : kPresetChoices) {
+    if (c.preset != preset) continue;
+    EstimatorSpec s;
+    s.preset = preset;
+    s.subspaces = c.subspaces;
+    if (s.subspaces.kind == Subspaces::Kind::kCount && s.subspaces.count == 0)
+      s.subspaces.count = act_dim;
+    s.baseline = c.baseline;
+    s.covariance = c.covariance;
+    return s;
   }
-  return s;
+  throw Error("unknown estimator preset " + std::to_string(static_cast<int>(preset)));
 }
 
 }  // namespace

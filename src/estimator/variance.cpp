@@ -114,24 +114,10 @@ policy::GaussianPolicy preset_policy(const policy::GaussianPolicy& base, policy:
 
 }  // namespace
 
-CriticKind parse_critic_kind(const std::string& name) {
-  if (name == "oracle") return CriticKind::kOracle;
-  if (name == "fitted") return CriticKind::kFitted;
-  if (name == "wrong") return CriticKind::kWrong;
-  throw Error("unknown critic '" + name + "' (allowed: oracle, fitted, wrong)");
-}
-
-const char* critic_kind_name(CriticKind k) {
-  switch (k) {
-    case CriticKind::kOracle:
-      return "oracle";
-    case CriticKind::kFitted:
-      return "fitted";
-    case CriticKind::kWrong:
-      return "wrong";
-  }
-  return "?";
-}
+constexpr NamedValue<CriticKind> kCriticKinds[] = {{CriticKind::kOracle, "oracle"},
+                                                   {CriticKind::kFitted, "fitted"},
+                                                   {CriticKind::kWrong, "wrong"}};
+POSA_DEFINE_ENUM_NAMES(CriticKind, kCriticKinds, "critic", parse_critic_kind, critic_kind_name)
 
 namespace {
 

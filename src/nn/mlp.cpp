@@ -8,15 +8,9 @@
 
 namespace posa::nn {
 
-Activation parse_activation(const std::string& name) {
-  if (name == "tanh") return Activation::kTanh;
-  if (name == "relu") return Activation::kRelu;
-  throw Error("unknown activation '" + name + "' (allowed: tanh, relu)");
-}
-
-const char* activation_name(Activation a) {
-  return a == Activation::kTanh ? "tanh" : "relu";
-}
+constexpr NamedValue<Activation> kActivations[] = {{Activation::kTanh, "tanh"},
+                                                   {Activation::kRelu, "relu"}};
+POSA_DEFINE_ENUM_NAMES(Activation, kActivations, "activation", parse_activation, activation_name)
 
 template <class T>
 MlpT<T>::MlpT(Index input_size, std::vector<Index> hidden, Index output_size, Activation activation)

@@ -110,43 +110,58 @@ Partition split_greedy(const MatrixD& g, int k) {
   return Partition::from_labels(uf.labels());
 }
 
-// Average-linkage agglomeration (UPGMA): merges the pair of groups with the
-// largest mean inter-group weight until k groups remain. Returns each dim's
-// group label.
-std::vector<int> agglomerate(const MatrixD& g, int k) {
-  const int m = static_cast<int>(g.rows());
-  // between(a, b): total weight between groups a and b (indexed by their
-  // first member); merging b into a adds rows, so each merge is O(m).
-  MatrixD between = g;
-  std::vector<double> size(static_cast<size_t>(m), 1.0);
-  std::vector<bool> alive(static_cast<size_t>(m), true);
-  std::vector<int> label(static_cast<size_t>(m));
-  std::iota(label.begin(), label.end(), 0);
-  for (int groups = m; groups > k; --groups) {
-    int best_a = -1, best_b = -1;
-    double best = -1.0;
+// The state of an average-linkage agglomeration (UPGMA) of g's dims.
+// between(a, b): total weight between groups a and b (indexed by their
+// first member); merging b into a adds rows, so each merge is O(m).
+struct Agglomeration {
+  MatrixD between;
+  std::vector<double> size;
+  std::vector<bool> alive;
+  std::vector<int> label;  // each dim's group
+
+  explicit Agglomeration(const MatrixD& g)
+      : between(g),
+        size(static_cast<size_t>(g.rows()), 1.0),
+        alive(static_cast<size_t>(g.rows()), true),
+        label(static_cast<size_t>(g.rows())) {
+    std::iota(label.begin(), label.end(), 0);
+  }
+
+  struct Pair {
+    int a = -1, b = -1;
+    double mean = -1.0;  // mean weight between the two groups
+  };
+  // The pair of groups with the largest mean weight between them.
+  [[nodiscard]] Pair closest() const {
+    const int m = static_cast<int>(between.rows());
+    Pair best;
     for (int a = 0; a < m; ++a) {
       if (!alive[static_cast<size_t>(a)]) continue;
       for (int b = a + 1; b < m; ++b) {
         if (!alive[static_cast<size_t>(b)]) continue;
         const double mean =
             between(a, b) / (size[static_cast<size_t>(a)] * size[static_cast<size_t>(b)]);
-        if (mean > best) {
-          best = mean;
-          best_a = a;
-          best_b = b;
-        }
+        if (mean > best.mean) best = {a, b, mean};
       }
     }
-    between.row(best_a) += between.row(best_b);
-    between.col(best_a) += between.col(best_b);
-    between(best_a, best_a) = 0.0;
-    size[static_cast<size_t>(best_a)] += size[static_cast<size_t>(best_b)];
-    alive[static_cast<size_t>(best_b)] = false;
-    for (int& l : label)
-      if (l == best_b) l = best_a;
+    return best;
   }
-  return label;
+  void merge(const Pair& p) {
+    between.row(p.a) += between.row(p.b);
+    between.col(p.a) += between.col(p.b);
+    between(p.a, p.a) = 0.0;
+    size[static_cast<size_t>(p.a)] += size[static_cast<size_t>(p.b)];
+    alive[static_cast<size_t>(p.b)] = false;
+    for (int& l : label)
+      if (l == p.b) l = p.a;
+  }
+};
+
+// Merges the closest groups until k remain. Returns each dim's group label.
+std::vector<int> agglomerate(const MatrixD& g, int k) {
+  Agglomeration groups(g);
+  for (int n = static_cast<int>(g.rows()); n > k; --n) groups.merge(groups.closest());
+  return groups.label;
 }
 
 Partition split_average(const MatrixD& g, int k) {
@@ -410,29 +425,11 @@ int auto_k_linkage(const MatrixD& g, double tau) {
   const int m = static_cast<int>(g.rows());
   // The merges are replayed in agglomerate()'s order, so that the groups
   // left after the accepted ones are split(g, K, kAverageLinkage).
-  MatrixD between = g;
-  std::vector<double> size(static_cast<size_t>(m), 1.0);
-  std::vector<bool> alive(static_cast<size_t>(m), true);
-  std::vector<int> label(static_cast<size_t>(m));
-  std::iota(label.begin(), label.end(), 0);
+  Agglomeration agg(g);
   std::vector<double> cross;
   int k = m;
   for (int groups = m; groups > 1; --groups) {
-    int best_a = -1, best_b = -1;
-    double best = -1.0;
-    for (int a = 0; a < m; ++a) {
-      if (!alive[static_cast<size_t>(a)]) continue;
-      for (int b = a + 1; b < m; ++b) {
-        if (!alive[static_cast<size_t>(b)]) continue;
-        const double mean =
-            between(a, b) / (size[static_cast<size_t>(a)] * size[static_cast<size_t>(b)]);
-        if (mean > best) {
-          best = mean;
-          best_a = a;
-          best_b = b;
-        }
-      }
-    }
+    const Agglomeration::Pair best = agg.closest();
     // The noise floor is the median of the weights between the groups
     // after the merge, not of all pairs: once a block has formed its
     // in-block pairs no longer count, so the floor is a cross-block weight
@@ -446,51 +443,33 @@ int auto_k_linkage(const MatrixD& g, double tau) {
       cross.clear();
       for (int i = 0; i < m; ++i)
         for (int j = i + 1; j < m; ++j)
-          if (label[static_cast<size_t>(i)] != label[static_cast<size_t>(j)])
+          if (agg.label[static_cast<size_t>(i)] != agg.label[static_cast<size_t>(j)])
             cross.push_back(g(i, j));
       std::sort(cross.begin(), cross.end());
       return quantile_of_sorted(cross, 0.5);
     };
     const double last_floor = groups == 2 ? floor_between() : 0.0;
-    between.row(best_a) += between.row(best_b);
-    between.col(best_a) += between.col(best_b);
-    between(best_a, best_a) = 0.0;
-    size[static_cast<size_t>(best_a)] += size[static_cast<size_t>(best_b)];
-    alive[static_cast<size_t>(best_b)] = false;
-    for (int& l : label)
-      if (l == best_b) l = best_a;
+    agg.merge(best);
     const double noise = groups == 2 ? last_floor : floor_between();
-    if (best > tau * noise) k = groups - 1;
+    if (best.mean > tau * noise) k = groups - 1;
   }
   return k;
 }
 
 }  // namespace
 
-SplitMethod parse_split_method(const std::string& name) {
-  if (name == "greedy") return SplitMethod::kGreedy;
-  if (name == "average") return SplitMethod::kAverageLinkage;
-  if (name == "spectral") return SplitMethod::kSpectral;
-  if (name == "mincut") return SplitMethod::kRecursiveCut;
-  throw Error("unknown split method '" + name + "' (choices: " + split_method_choices() + ")");
-}
-
-const char* split_method_name(SplitMethod method) {
-  switch (method) {
-    case SplitMethod::kGreedy:
-      return "greedy";
-    case SplitMethod::kAverageLinkage:
-      return "average";
-    case SplitMethod::kSpectral:
-      return "spectral";
-    case SplitMethod::kRecursiveCut:
-      return "mincut";
-  }
-  return "unknown";
-}
+constexpr NamedValue<SplitMethod> kSplitMethods[] = {{SplitMethod::kGreedy, "greedy"},
+                                                     {SplitMethod::kAverageLinkage, "average"},
+                                                     {SplitMethod::kSpectral, "spectral"},
+                                                     {SplitMethod::kRecursiveCut, "mincut"}};
+constexpr NamedValue<AutoKRule> kAutoKRules[] = {{AutoKRule::kComponents, "components"},
+                                                 {AutoKRule::kLinkage, "linkage"}};
+POSA_DEFINE_ENUM_NAMES(SplitMethod, kSplitMethods, "split method", parse_split_method,
+                       split_method_name)
 
 const char* split_method_choices() {
-  return "greedy, average, spectral, mincut";
+  static const std::string choices = choices_of(all_names(SplitMethod{}));
+  return choices.c_str();
 }
 
 void check_weights(const MatrixD& w, const std::string& what) {
@@ -538,24 +517,11 @@ Partition split(const MatrixD& w, int k, SplitMethod method) {
   throw Error("split: unknown method " + std::to_string(static_cast<int>(method)));
 }
 
-AutoKRule parse_auto_k_rule(const std::string& name) {
-  if (name == "components") return AutoKRule::kComponents;
-  if (name == "linkage") return AutoKRule::kLinkage;
-  throw Error("unknown auto-K rule '" + name + "' (choices: " + auto_k_rule_choices() + ")");
-}
-
-const char* auto_k_rule_name(AutoKRule rule) {
-  switch (rule) {
-    case AutoKRule::kComponents:
-      return "components";
-    case AutoKRule::kLinkage:
-      return "linkage";
-  }
-  return "unknown";
-}
+POSA_DEFINE_ENUM_NAMES(AutoKRule, kAutoKRules, "auto-K rule", parse_auto_k_rule, auto_k_rule_name)
 
 const char* auto_k_rule_choices() {
-  return "components, linkage";
+  static const std::string choices = choices_of(all_names(AutoKRule{}));
+  return choices.c_str();
 }
 
 double default_tau(AutoKRule rule) {
@@ -579,12 +545,8 @@ int auto_k(const MatrixD& w, double tau, AutoKRule rule) {
   const int m = static_cast<int>(w.rows());
   if (m == 1) return 1;
   const MatrixD g = symmetric_graph(w);
-  switch (rule) {
-    case AutoKRule::kComponents:
-      return auto_k_components(g, tau);
-    case AutoKRule::kLinkage:
-      return auto_k_linkage(g, tau);
-  }
+  if (rule == AutoKRule::kComponents) return auto_k_components(g, tau);
+  if (rule == AutoKRule::kLinkage) return auto_k_linkage(g, tau);
   throw Error("auto_k: unknown rule " + std::to_string(static_cast<int>(rule)));
 }
 

@@ -13,15 +13,9 @@ constexpr double kLog2Pi = 1.8378770664093453;  // log(2 pi)
 
 }  // namespace
 
-Covariance parse_covariance(const std::string& name) {
-  if (name == "diag") return Covariance::kDiag;
-  if (name == "block") return Covariance::kBlock;
-  throw Error("unknown covariance '" + name + "' (allowed: diag, block)");
-}
-
-const char* covariance_name(Covariance c) {
-  return c == Covariance::kDiag ? "diag" : "block";
-}
+constexpr NamedValue<Covariance> kCovariances[] = {{Covariance::kDiag, "diag"},
+                                                   {Covariance::kBlock, "block"}};
+POSA_DEFINE_ENUM_NAMES(Covariance, kCovariances, "covariance", parse_covariance, covariance_name)
 
 template <class T>
 GaussianPolicyT<T>::GaussianPolicyT(const GaussianPolicyConfig& config, Partition partition)

@@ -8,6 +8,7 @@
 #include <functional>
 #include <string>
 
+#include "posa/core/enum_names.hpp"
 #include "posa/core/types.hpp"
 #include "posa/critic/wide_deep.hpp"
 
@@ -44,6 +45,7 @@ enum class HessianStatistic {
 HessianStatistic parse_hessian_statistic(
     const std::string& name);  // "abs-of-mean" or "mean-of-abs"
 const char* hessian_statistic_name(HessianStatistic s);
+std::span<const NamedValue<HessianStatistic>> all_names(HessianStatistic);
 
 // The wide & deep critic at given parameters (both must outlive this).
 // Its Hessian statistic comes from the factorization machine's V V^T.

@@ -7,6 +7,7 @@
 #include <optional>
 #include <string>
 
+#include "posa/core/enum_names.hpp"
 #include "posa/partition/partition.hpp"
 #include "posa/policy/gaussian_policy.hpp"
 
@@ -16,10 +17,12 @@ enum class Preset { kPpo, kGadb, kAdfb, kAsdg };
 const char* preset_name(Preset p);  // "ppo", "gadb", "adfb", "asdg"
 // An Error naming `name` and the presets for anything else.
 Preset parse_preset(const std::string& name);
+std::span<const NamedValue<Preset>> all_names(Preset);
 
 enum class Baseline { kNone, kRb, kStein };
 Baseline parse_baseline(const std::string& name);  // "none", "rb" or "stein"
 const char* baseline_name(Baseline b);
+std::span<const NamedValue<Baseline>> all_names(Baseline);
 
 // The number of action blocks K asked for: a count, learned (auto), or the
 // task's known partition (true).

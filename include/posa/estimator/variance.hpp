@@ -9,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include "posa/core/enum_names.hpp"
 #include "posa/env/normalize.hpp"
 #include "posa/env/quadratic.hpp"
 #include "posa/estimator/preset.hpp"
@@ -23,6 +24,7 @@ enum class CriticKind {
 };
 CriticKind parse_critic_kind(const std::string& name);  // oracle, fitted, wrong
 const char* critic_kind_name(CriticKind k);
+std::span<const NamedValue<CriticKind>> all_names(CriticKind);
 
 struct VarianceConfig {
   std::vector<Preset> estimators{Preset::kPpo, Preset::kGadb, Preset::kAdfb, Preset::kAsdg};

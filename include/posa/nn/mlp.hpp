@@ -6,6 +6,7 @@
 #include <string>
 #include <vector>
 
+#include "posa/core/enum_names.hpp"
 #include "posa/core/rng.hpp"
 #include "posa/core/types.hpp"
 
@@ -21,6 +22,7 @@ enum class Activation { kTanh, kRelu };
 // Parses "tanh" or "relu"; anything else is an Error naming the choices.
 Activation parse_activation(const std::string& name);
 const char* activation_name(Activation a);
+std::span<const NamedValue<Activation>> all_names(Activation);
 
 // The architecture of a multilayer perceptron. It holds no parameters: every
 // operation takes a pointer to a flat parameter block of num_params()

@@ -10,6 +10,7 @@
 
 #include <string>
 
+#include "posa/core/enum_names.hpp"
 #include "posa/core/types.hpp"
 #include "posa/partition/partition.hpp"
 
@@ -37,6 +38,7 @@ enum class SplitMethod {
 // "greedy", "average", "spectral" or "mincut"; anything else is an Error
 // listing these.
 SplitMethod parse_split_method(const std::string& name);
+std::span<const NamedValue<SplitMethod>> all_names(SplitMethod);
 const char* split_method_name(SplitMethod method);
 // The accepted names, for help texts: "greedy, average, spectral, mincut".
 const char* split_method_choices();
@@ -65,6 +67,7 @@ enum class AutoKRule {
 
 // "components" or "linkage"; anything else is an Error listing these.
 AutoKRule parse_auto_k_rule(const std::string& name);
+std::span<const NamedValue<AutoKRule>> all_names(AutoKRule);
 const char* auto_k_rule_name(AutoKRule rule);
 // The accepted names, for help texts: "components, linkage".
 const char* auto_k_rule_choices();

@@ -15,6 +15,7 @@
 
 #include <string>
 
+#include "posa/core/enum_names.hpp"
 #include "posa/core/rng.hpp"
 #include "posa/core/types.hpp"
 #include "posa/nn/mlp.hpp"
@@ -25,6 +26,7 @@ namespace posa::policy {
 enum class Covariance { kDiag, kBlock };
 Covariance parse_covariance(const std::string& name);  // "diag" or "block"
 const char* covariance_name(Covariance c);
+std::span<const NamedValue<Covariance>> all_names(Covariance);
 
 struct GaussianPolicyConfig {
   Index obs_dim = 0;

@@ -41,17 +41,17 @@ StepResult LocomotionEnv::evaluate(double before, const VectorD& ctrl) const {
 
 // --- Hopper-v4 -------------------------------------------------------------
 
-HopperEnv::HopperEnv() : LocomotionEnv({"Hopper-v4", "hopper.xml", 4, 5e-3, false, 11, 1000}) {}
-
-void HopperEnv::observe(std::span<double> obs) const {
+void PlanarEnv::observe(std::span<double> obs) const {
   auto out = obs.begin();
   copy(data()->qpos + 1, model()->nq - 1, out);
   copy_clipped(data()->qvel, model()->nv, 10.0, out);
 }
 
-double HopperEnv::progress_marker() const {
+double PlanarEnv::progress_marker() const {
   return data()->qpos[0];
 }
+
+HopperEnv::HopperEnv() : PlanarEnv({"Hopper-v4", "hopper.xml", 4, 5e-3, false, 11, 1000}) {}
 
 bool HopperEnv::is_healthy() const {
   const mjtNum* q = data()->qpos;
@@ -68,18 +68,7 @@ LocomotionTerms HopperEnv::terms(double before, const VectorD& ctrl) const {
 
 // --- Walker2d-v4 -----------------------------------------------------------
 
-Walker2dEnv::Walker2dEnv()
-    : LocomotionEnv({"Walker2d-v4", "walker2d.xml", 4, 5e-3, false, 17, 1000}) {}
-
-void Walker2dEnv::observe(std::span<double> obs) const {
-  auto out = obs.begin();
-  copy(data()->qpos + 1, model()->nq - 1, out);
-  copy_clipped(data()->qvel, model()->nv, 10.0, out);
-}
-
-double Walker2dEnv::progress_marker() const {
-  return data()->qpos[0];
-}
+Walker2dEnv::Walker2dEnv() : PlanarEnv({"Walker2d-v4", "walker2d.xml", 4, 5e-3, false, 17, 1000}) {}
 
 bool Walker2dEnv::is_healthy() const {
   const mjtNum* q = data()->qpos;

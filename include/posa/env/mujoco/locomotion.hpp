@@ -24,21 +24,27 @@ class LocomotionEnv : public MujocoEnv {
 };
 
 // Hopper-v4: planar hopper, 3 actuators, 11 observations.
-class HopperEnv final : public LocomotionEnv {
+// A robot moving in the x-z plane whose root is its first joints (Hopper,
+// Walker2d): observations are qpos without the x position and qvel
+// clipped to [-10, 10]; progress is the x position.
+class PlanarEnv : public LocomotionEnv {
  public:
-  HopperEnv();
+  using LocomotionEnv::LocomotionEnv;
   void observe(std::span<double> obs) const override;
   [[nodiscard]] double progress_marker() const override;
+};
+
+class HopperEnv final : public PlanarEnv {
+ public:
+  HopperEnv();
   [[nodiscard]] bool is_healthy() const override;
   [[nodiscard]] LocomotionTerms terms(double before, const VectorD& ctrl) const override;
 };
 
 // Walker2d-v4: planar biped, 6 actuators, 17 observations.
-class Walker2dEnv final : public LocomotionEnv {
+class Walker2dEnv final : public PlanarEnv {
  public:
   Walker2dEnv();
-  void observe(std::span<double> obs) const override;
-  [[nodiscard]] double progress_marker() const override;
   [[nodiscard]] bool is_healthy() const override;
   [[nodiscard]] LocomotionTerms terms(double before, const VectorD& ctrl) const override;
 };
