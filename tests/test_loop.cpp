@@ -1,0 +1,104 @@
+// The training loop as library code: a run directory, hooks, a stop
+// request and resume give the run that `posa train` gives; a saved policy
+// reads back without its run.
+
+#include <gtest/gtest.h>
+
+#include <csignal>
+#include <fstream>
+
+#include "cli_runner.hpp"
+#include "error_matchers.hpp"
+#include "golden.hpp"
+#include "posa/algo/loop.hpp"
+#include "posa/algo/run_dir.hpp"
+#include "posa/algo/saved_policy.hpp"
+#include "posa/algo/trainer.hpp"
+#include "posa/io/checkpoint.hpp"
+
+namespace posa::algo {
+namespace {
+
+namespace fs = std::filesystem;
+
+RunSpec small_spec() {
+  RunSpec s;
+  s.env = "Quadratic-m6-k2";
+  s.estimator = estimator::Preset::kAsdg;
+  s.steps = 6 * 256;
+  s.steps_per_iteration = 256;
+  s.envs = 2;
+  s.epochs = 2;
+  s.minibatches = 4;
+  s.partition_warmup = 1;
+  return s;
+}
+
+TEST(Loop, StopsWhenAskedAndResumesToTheUninterruptedRun) {
+  const fs::path straight = testing::fresh_dir("loop-straight"),
+                 cut = testing::fresh_dir("loop-cut");
+  {
+    Trainer t(small_spec());
+    RunDirectory dir = RunDirectory::create(straight, false);
+    dir.start(t.spec(), -1);
+    int seen = 0;
+    LoopHooks hooks;
+    hooks.after_iteration = [&](const IterationStats& s) { EXPECT_EQ(s.iteration, ++seen); };
+    EXPECT_EQ(run_loop(t, &dir, hooks), LoopEnd::kDone);
+    EXPECT_EQ(seen, 6);
+  }
+  {
+    Trainer t(small_spec());
+    RunDirectory dir = RunDirectory::create(cut, false);
+    dir.start(t.spec(), -1);
+    LoopHooks hooks;
+    hooks.stop = [&] { return t.iteration() == 2; };
+    EXPECT_EQ(run_loop(t, &dir, hooks), LoopEnd::kStopped);
+  }
+  EXPECT_EQ(read_policy(cut).iteration, 2);  // the stop saved
+  auto resumed = resume_trainer(cut, dist::single_process());
+  RunDirectory dir = RunDirectory::open(cut);
+  dir.start(resumed->spec(), resumed->iteration());
+  EXPECT_EQ(run_loop(*resumed, &dir, {}), LoopEnd::kDone);
+  EXPECT_EQ(testing::compare_with_golden(cut / "progress.csv", straight / "progress.csv"), "");
+  // A second run into the same directory is refused; overwriting is asked for.
+  testing::expect_error([&] { (void)RunDirectory::create(cut, false); }, {"already holds a run"});
+  EXPECT_NO_THROW((void)RunDirectory::create(cut, true));
+  EXPECT_FALSE(fs::exists(cut / "checkpoint.posa"));
+  testing::expect_error([&] { (void)RunDirectory::open(cut); }, {"no checkpoint.posa"});
+  fs::remove_all(straight);
+  fs::remove_all(cut);
+}
+
+TEST(Loop, SignalsAskToStopWhileInstalled) {
+  {
+    const StopOnSignals signals;
+    EXPECT_FALSE(StopOnSignals::requested());
+    std::raise(SIGINT);  // handled: the process goes on
+    EXPECT_TRUE(StopOnSignals::requested());
+    testing::expect_error([] { StopOnSignals again; }, {"already installed"});
+  }
+  const StopOnSignals fresh;  // a new one starts unasked
+  EXPECT_FALSE(StopOnSignals::requested());
+}
+
+TEST(SavedPolicy, ReadsThePolicyAndNormaliserOfACheckpoint) {
+  Trainer t(small_spec());
+  t.iterate();
+  t.iterate();
+  const io::Checkpoint ck = t.checkpoint();
+  const SavedPolicy saved = read_policy(ck);
+  EXPECT_EQ(saved.iteration, 2);
+  EXPECT_EQ(saved.total_steps, 512);
+  EXPECT_EQ(saved.spec.env, "Quadratic-m6-k2");
+  EXPECT_EQ(saved.policy.params(), t.policy().params());
+  EXPECT_EQ(saved.policy.partition(), t.policy().partition());
+  EXPECT_EQ(saved.obs_norm.stats().mean(), t.obs_normalizer().stats().mean());
+  EXPECT_EQ(saved.obs_norm.stats().count(), t.obs_normalizer().stats().count());
+  io::Checkpoint broken = ck;
+  broken.set("policy", {1, 2, 3});
+  EXPECT_THROW((void)read_policy(broken), Error);
+}
+
+}  // namespace
+}  // namespace posa::algo
