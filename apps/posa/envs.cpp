@@ -44,8 +44,14 @@ int run_envs(bool json) {
     if (row.contains("model_xml"))
       std::printf("%-20s %24s  model %s\n", "", "", row["model_xml"].get<std::string>().c_str());
   }
-  std::printf("\nQuadratic options (in the id after ':' or as --env-arg key=value): %s\n",
-              env::list_envs().back().options.c_str());
+  // Each family's options once (its members share them).
+  std::string shown;
+  for (const auto& info : env::list_envs()) {
+    if (info.options.empty() || shown.find(info.options) != std::string::npos) continue;
+    shown += info.options;
+    std::printf("\nOptions of %s (in the id after ':' or as --env-arg key=value): %s\n",
+                info.description.c_str(), info.options.c_str());
+  }
   std::printf("Composites: <N>x-<id> for any id above, e.g. 3x-Ant-v4.\n");
   return 0;
 }

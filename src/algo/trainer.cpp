@@ -76,12 +76,16 @@ double seconds_since(Clock::time_point& last) {
 }  // namespace
 
 Trainer::Trainer(RunSpec spec, dist::Communicator* comm)
-    : Trainer(validated(std::move(spec), *or_single(comm)), or_single(comm), 0) {}
+    : Trainer(validated(std::move(spec), *or_single(comm)), nullptr, or_single(comm), 0) {}
 
-Trainer::Trainer(RunSpec&& spec, dist::Communicator* comm, int)
+Trainer::Trainer(RunSpec spec, env::EnvFactory make_env, dist::Communicator* comm)
+    : Trainer(validated(std::move(spec), *or_single(comm)), std::move(make_env), or_single(comm),
+              0) {}
+
+Trainer::Trainer(RunSpec&& spec, env::EnvFactory&& make_env, dist::Communicator* comm, int)
     : comm_(comm),
-      envs_(env::env_factory(spec.env, parse_args(spec.env_arg)), spec.envs, spec.threads,
-            spec.seed,
+      envs_(make_env ? std::move(make_env) : env::env_factory(spec.env, parse_args(spec.env_arg)),
+            spec.envs, spec.threads, spec.seed,
             static_cast<std::uint64_t>(comm_->rank()) * static_cast<std::uint64_t>(spec.envs)),
       spec_(resolved(std::move(spec), envs_)),
       estimator_(estimator_of(spec_, envs_.act_dim())),
@@ -187,7 +191,8 @@ void Trainer::load(const io::Checkpoint& ck) {
 }
 
 std::unique_ptr<Trainer> Trainer::from_checkpoint(const io::Checkpoint& ck,
-                                                  dist::Communicator* comm) {
+                                                  dist::Communicator* comm,
+                                                  env::EnvFactory make_env) {
   comm = or_single(comm);
   const RunSpec spec = read_spec(ck);
   POSA_REQUIRE(spec.ranks == comm->size(),
@@ -198,7 +203,7 @@ std::unique_ptr<Trainer> Trainer::from_checkpoint(const io::Checkpoint& ck,
                    ", not " +
                    (comm->size() == 1 ? std::string("one process")
                                       : std::to_string(comm->size()) + " ranks"));
-  auto t = std::make_unique<Trainer>(spec, comm);
+  auto t = std::make_unique<Trainer>(spec, std::move(make_env), comm);
   t->load(ck);
   return t;
 }

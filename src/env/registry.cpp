@@ -1,5 +1,7 @@
 #include "posa/env/registry.hpp"
 
+#include <mutex>
+#include <optional>
 #include <regex>
 #include <sstream>
 
@@ -13,11 +15,7 @@ namespace {
 
 constexpr int kMaxCopies = 64;
 
-std::string known_ids_text() {
-  std::string out;
-  for (const auto& info : list_envs()) out += (out.empty() ? "" : ", ") + info.id;
-  return out + " (families: Quadratic-m<M>-k<K>, <N>x-<id>)";
-}
+std::string known_ids_text();
 
 // Splits "base:key=value,key=value" into base and args.
 std::string split_options(const std::string& id, EnvArgs& args) {
@@ -40,17 +38,120 @@ void parse_env_arg(const std::string& text, EnvArgs& args) {
   args[text.substr(0, eq)] = text.substr(eq + 1);
 }
 
-std::vector<EnvInfo> list_envs() {
-  std::vector<EnvInfo> out;
+namespace {
+
+std::unique_ptr<Env> make_composite(const std::string& id, const EnvArgs& args);
+
+std::vector<EnvFamily> builtin_families() {
+  std::vector<EnvFamily> out;
   for (const auto& id : locomotion_ids())
-    out.push_back({id, "MuJoCo locomotion (Gymnasium v4 semantics)", ""});
-  for (const char* id : {"2x-Hopper-v4", "3x-Hopper-v4", "2x-Walker2d-v4", "2x-Ant-v4"})
-    out.push_back(
-        {id, "composite: independent copies side by side, one action block per copy", ""});
-  for (const char* id : {"Quadratic-m4-k2", "Quadratic-m6-k2", "Quadratic-m10-k2",
-                         "Quadratic-m20-k4", "Quadratic-m40-k8"})
-    out.push_back(
-        {id, "synthetic quadratic task with K hidden action blocks", quadratic_options_help()});
+    out.push_back({id,
+                   "MuJoCo locomotion (Gymnasium v4 semantics)",
+                   "",
+                   {id},
+                   nullptr,
+                   [](const std::string& name, const EnvArgs& args) -> std::unique_ptr<Env> {
+                     if (!args.empty())
+                       throw Error(name + " takes no options (got '" + args.begin()->first + "')");
+                     return make_locomotion(name);
+                   }});
+  out.push_back({"<N>x-<id>",
+                 "composite: independent copies side by side, one action block per copy",
+                 "",
+                 {"2x-Hopper-v4", "3x-Hopper-v4", "2x-Walker2d-v4", "2x-Ant-v4"},
+                 [](const std::string& id) {
+                   static const std::regex composite(R"(^([0-9]+)x-(.+)$)");
+                   return std::regex_match(id, composite);
+                 },
+                 make_composite});
+  out.push_back({"Quadratic-m<M>-k<K>",
+                 "synthetic quadratic task with K hidden action blocks",
+                 quadratic_options_help(),
+                 {"Quadratic-m4-k2", "Quadratic-m6-k2", "Quadratic-m10-k2", "Quadratic-m20-k4",
+                  "Quadratic-m40-k8"},
+                 [](const std::string& id) { return id.rfind("Quadratic-", 0) == 0; },
+                 [](const std::string& id, const EnvArgs& args) -> std::unique_ptr<Env> {
+                   return std::make_unique<QuadraticEnv>(parse_quadratic(id, args));
+                 }});
+  return out;
+}
+
+struct Registry {
+  std::mutex mutex;
+  std::vector<EnvFamily> families = builtin_families();
+};
+
+Registry& registry() {
+  static Registry r;
+  return r;
+}
+
+bool family_matches(const EnvFamily& f, const std::string& id) {
+  return f.matches ? f.matches(id) : id == f.name;
+}
+
+// The family that makes `id`, copied out of the lock; null if none.
+std::optional<EnvFamily> find_family(const std::string& id) {
+  Registry& r = registry();
+  const std::lock_guard lock(r.mutex);
+  for (const auto& f : r.families)
+    if (family_matches(f, id)) return f;
+  return std::nullopt;
+}
+
+std::unique_ptr<Env> make_composite(const std::string& id, const EnvArgs& args) {
+  static const std::regex composite(R"(^([0-9]+)x-(.+)$)");
+  std::smatch match;
+  std::regex_match(id, match, composite);
+  const int n = std::stoi(match[1].str().substr(0, 3));
+  POSA_REQUIRE(
+      n >= 1 && n <= kMaxCopies,
+      "composite '" + id + "': the number of copies must be 1.." + std::to_string(kMaxCopies));
+  std::vector<std::unique_ptr<Env>> copies;
+  for (int i = 0; i < n; ++i) copies.push_back(make_env(match[2].str(), args));
+  return std::make_unique<CompositeEnv>(std::move(copies));
+}
+
+}  // namespace
+
+void register_env(EnvFamily family) {
+  POSA_REQUIRE(!family.name.empty(), "an environment family needs a name");
+  POSA_REQUIRE(family.make != nullptr, "environment " + family.name + " has no make function");
+  if (family.members.empty() && !family.matches) family.members.push_back(family.name);
+  Registry& r = registry();
+  const std::lock_guard lock(r.mutex);
+  std::vector<std::string> ids = family.members;
+  if (!family.matches) ids.push_back(family.name);
+  for (const auto& id : ids)
+    for (const auto& f : r.families)
+      POSA_REQUIRE(!family_matches(f, id) && f.name != id,
+                   "environment '" + id + "' is already registered (" + f.name + ")");
+  r.families.push_back(std::move(family));
+}
+
+void register_env(const std::string& id, const std::string& description,
+                  std::function<std::unique_ptr<Env>(const EnvArgs& args)> make,
+                  const std::string& options) {
+  POSA_REQUIRE(make != nullptr, "environment " + id + " has no make function");
+  POSA_REQUIRE(id.find(':') == std::string::npos && id.find(',') == std::string::npos,
+               "environment id '" + id + "' may not hold ':' or ','");
+  register_env(EnvFamily{
+      id, description, options, {id}, nullptr, [make](const std::string&, const EnvArgs& args) {
+        return make(args);
+      }});
+}
+
+bool is_registered(const std::string& full_id) {
+  EnvArgs ignored;
+  return find_family(split_options(full_id, ignored)).has_value();
+}
+
+std::vector<EnvInfo> list_envs() {
+  Registry& r = registry();
+  const std::lock_guard lock(r.mutex);
+  std::vector<EnvInfo> out;
+  for (const auto& f : r.families)
+    for (const auto& id : f.members) out.push_back({id, f.description, f.options});
   return out;
 }
 
@@ -58,26 +159,33 @@ std::unique_ptr<Env> make_env(const std::string& full_id, const EnvArgs& extra) 
   EnvArgs args;
   const std::string id = split_options(full_id, args);
   for (const auto& [k, v] : extra) args[k] = v;
-
-  static const std::regex composite(R"(^([0-9]+)x-(.+)$)");
-  std::smatch match;
-  if (std::regex_match(id, match, composite)) {
-    const int n = std::stoi(match[1].str().substr(0, 3));
-    POSA_REQUIRE(
-        n >= 1 && n <= kMaxCopies,
-        "composite '" + id + "': the number of copies must be 1.." + std::to_string(kMaxCopies));
-    std::vector<std::unique_ptr<Env>> copies;
-    for (int i = 0; i < n; ++i) copies.push_back(make_env(match[2].str(), args));
-    return std::make_unique<CompositeEnv>(std::move(copies));
-  }
-  if (id.rfind("Quadratic-", 0) == 0)
-    return std::make_unique<QuadraticEnv>(parse_quadratic(id, args));
-  if (auto env = make_locomotion(id)) {
-    if (!args.empty()) throw Error(id + " takes no options (got '" + args.begin()->first + "')");
-    return env;
-  }
-  throw Error("unknown environment '" + id + "'; known: " + known_ids_text());
+  const std::optional<EnvFamily> family = find_family(id);
+  if (!family) throw Error("unknown environment '" + id + "'; known: " + known_ids_text());
+  auto env = family->make(id, args);
+  POSA_REQUIRE(env != nullptr, "environment " + id + ": its make function returned nothing");
+  return env;
 }
+
+namespace {
+
+std::string known_ids_text() {
+  std::string ids, families;
+  Registry& r = registry();
+  const std::lock_guard lock(r.mutex);
+  for (const auto& f : r.families) {
+    if (f.matches) {
+      if (!families.empty()) families += ", ";
+      families += f.name;
+    }
+    for (const auto& id : f.members) {
+      if (!ids.empty()) ids += ", ";
+      ids += id;
+    }
+  }
+  return ids + (families.empty() ? "" : " (families: " + families + ")");
+}
+
+}  // namespace
 
 EnvFactory env_factory(const std::string& id, const EnvArgs& args) {
   make_env(id, args);  // fail now, with the message, not inside a worker

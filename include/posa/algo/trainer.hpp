@@ -15,6 +15,7 @@
 #include "posa/algo/update.hpp"
 #include "posa/dist/communicator.hpp"
 #include "posa/dist/stats_sync.hpp"
+#include "posa/env/registry.hpp"
 #include "posa/env/vec_env.hpp"
 #include "posa/estimator/preset.hpp"
 
@@ -38,13 +39,19 @@ class Trainer {
   // specification's `ranks` becomes comm's size; its unset settings are
   // resolved (the preset's and the task's choices).
   explicit Trainer(RunSpec spec, dist::Communicator* comm = nullptr);
+  // The same with the environments made by `make_env` (one call per
+  // environment) instead of the registry's spec.env, which then only names
+  // the task in config.json and the logs: any Env trains, registered or not.
+  Trainer(RunSpec spec, env::EnvFactory make_env, dist::Communicator* comm = nullptr);
   // The stages' workers hold references into this object.
   Trainer(const Trainer&) = delete;
   Trainer& operator=(const Trainer&) = delete;
   // Continues the run saved in `checkpoint`, on as many ranks as wrote it
   // (an Error otherwise); every rank passes the same checkpoint.
+  // With `make_env`, the environments are made by it (as the run was).
   static std::unique_ptr<Trainer> from_checkpoint(const io::Checkpoint& checkpoint,
-                                                  dist::Communicator* comm = nullptr);
+                                                  dist::Communicator* comm = nullptr,
+                                                  env::EnvFactory make_env = nullptr);
 
   [[nodiscard]] const RunSpec& spec() const { return spec_; }
   [[nodiscard]] const estimator::EstimatorSpec& estimator() const { return estimator_; }
@@ -80,7 +87,7 @@ class Trainer {
 
  private:
   // spec: validated, with its ranks set.
-  Trainer(RunSpec&& spec, dist::Communicator* comm, int);
+  Trainer(RunSpec&& spec, env::EnvFactory&& make_env, dist::Communicator* comm, int);
   void load(const io::Checkpoint& checkpoint);
 
   dist::Communicator* comm_;

@@ -1,5 +1,7 @@
 #pragma once
-// Environment ids and construction.
+// Environment ids and construction: one registry, which posa's own tasks
+// and a user's (register_env) join alike, used by the library and the
+// command line.
 //
 // An id may carry task options after a colon, e.g.
 // "Quadratic-m6-k2:state=zero,seed=3"; options can also be passed
@@ -24,8 +26,32 @@ struct EnvInfo {
   std::string options;  // documentation of the accepted options, empty if none
 };
 
-// The ids posa offers (families such as Quadratic-m<M>-k<K> are listed
-// with representative members).
+using EnvMaker = std::function<std::unique_ptr<Env>(const std::string& id, const EnvArgs& args)>;
+
+// A family of ids made by one function: a single id, or many that share a
+// pattern (Quadratic-m<M>-k<K>).
+struct EnvFamily {
+  std::string name;  // the single id, or the pattern as shown ("Quadratic-m<M>-k<K>")
+  std::string description;
+  std::string options;               // documentation of the accepted options, empty if none
+  std::vector<std::string> members;  // ids listed by list_envs(); a single id lists itself
+  // Whether `id` (without options) is the family's; null: id == name.
+  std::function<bool(const std::string& id)> matches;
+  EnvMaker make;  // an Error for options it does not take
+};
+
+// Adds a family to the registry. An Error when its name, or one of its
+// listed members, is an id the registry already makes.
+void register_env(EnvFamily family);
+// One id whose environment takes no options beyond those `make` reads.
+void register_env(const std::string& id, const std::string& description,
+                  std::function<std::unique_ptr<Env>(const EnvArgs& args)> make,
+                  const std::string& options = "");
+// Whether the registry makes `id` (options after ':' ignored).
+bool is_registered(const std::string& id);
+
+// The ids of every family (families such as Quadratic-m<M>-k<K> listed
+// with representative members), posa's own first.
 std::vector<EnvInfo> list_envs();
 
 // Builds an environment. `args` adds to (and overrides) options in the id.
