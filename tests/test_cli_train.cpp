@@ -196,6 +196,26 @@ TEST(CliTrain, BadInputIsAOneLineError) {
   fs::remove_all(d);
 }
 
+// One id's entry, for any member of a family or a composite.
+TEST(CliEnvs, DescribesAnyOneId) {
+  const auto q = run_cli("envs --env Quadratic-m30-k5 --json");
+  ASSERT_EQ(q.exit_code, 0) << q.output;
+  const auto e = nlohmann::json::parse(q.output);
+  EXPECT_EQ(e["id"], "Quadratic-m30-k5");
+  EXPECT_EQ(e["act_dim"], 30);
+  EXPECT_EQ(e["true_partition"].size(), 5u);
+  EXPECT_FALSE(e["options"].get<std::string>().empty());
+  const auto c = nlohmann::json::parse(run_cli("envs --env 3x-Ant-v4 --json").output);
+  EXPECT_EQ(c["act_dim"], 24);
+  EXPECT_EQ(c["true_partition"].size(), 3u);
+  const auto z =
+      nlohmann::json::parse(run_cli("envs --env Quadratic-m6-k2:horizon=9 --json").output);
+  EXPECT_EQ(z["horizon"], 9);
+  const auto bad = run_cli("envs --env Nope-v0");
+  EXPECT_NE(bad.exit_code, 0);
+  EXPECT_NE(bad.output.find("unknown environment 'Nope-v0'"), std::string::npos) << bad.output;
+}
+
 TEST(CliEnvs, JsonListsEveryTaskWithItsSizes) {
   const auto r = run_cli("envs --json");
   ASSERT_EQ(r.exit_code, 0) << r.output;

@@ -9,21 +9,40 @@
 namespace posa::cli {
 namespace {
 
-int run_envs(bool json) {
+struct EnvsOptions {
+  bool json = false;
+  std::string env;  // one id (any family member, composite or option string)
+};
+
+nlohmann::json describe(const std::string& id, const std::string& description,
+                        const std::string& options) {
+  const auto e = env::make_env(id);
+  nlohmann::json row{{"id", id},
+                     {"obs_dim", e->obs_dim()},
+                     {"act_dim", e->act_dim()},
+                     {"horizon", e->horizon()},
+                     {"description", description}};
+  if (!e->model_xml().empty()) row["model_xml"] = e->model_xml();
+  if (auto p = e->true_partition()) row["true_partition"] = p->blocks();
+  if (!options.empty()) row["options"] = options;
+  return row;
+}
+
+int run_envs(const EnvsOptions& opt) {
+  const bool json = opt.json;
   nlohmann::json out = nlohmann::json::array();
-  for (const auto& info : env::list_envs()) {
-    const auto e = env::make_env(info.id);
-    nlohmann::json row{{"id", info.id},
-                       {"obs_dim", e->obs_dim()},
-                       {"act_dim", e->act_dim()},
-                       {"horizon", e->horizon()},
-                       {"description", info.description}};
-    if (!e->model_xml().empty()) row["model_xml"] = e->model_xml();
-    if (auto p = e->true_partition()) row["true_partition"] = p->blocks();
-    if (!info.options.empty()) row["options"] = info.options;
-    out.push_back(row);
+  if (!opt.env.empty()) {
+    const env::EnvInfo info = env::describe_env(opt.env);
+    out.push_back(describe(opt.env, info.description, info.options));
+  } else {
+    for (const auto& info : env::list_envs())
+      out.push_back(describe(info.id, info.description, info.options));
   }
   if (json) {
+    if (!opt.env.empty()) {
+      std::printf("%s\n", out.front().dump(2).c_str());
+      return 0;
+    }
     std::printf("%s\n", out.dump(2).c_str());
     return 0;
   }
@@ -44,6 +63,11 @@ int run_envs(bool json) {
     if (row.contains("model_xml"))
       std::printf("%-20s %24s  model %s\n", "", "", row["model_xml"].get<std::string>().c_str());
   }
+  if (!opt.env.empty()) {
+    if (out.front().contains("options"))
+      std::printf("\nOptions: %s\n", out.front()["options"].get<std::string>().c_str());
+    return 0;
+  }
   // Each family's options once (its members share them).
   std::string shown;
   for (const auto& info : env::list_envs()) {
@@ -59,10 +83,13 @@ int run_envs(bool json) {
 }  // namespace
 
 void register_envs(CLI::App& app) {
-  auto json = std::make_shared<bool>(false);
+  auto opt = std::make_shared<EnvsOptions>();
   CLI::App* sub = app.add_subcommand("envs", "List the environments with their sizes");
-  sub->add_flag("--json", *json, "Print a JSON array");
-  add_command(sub, [json] { return run_envs(*json); });
+  sub->add_flag("--json", opt->json, "Print JSON (an array; one object with --env)");
+  sub->add_option("--env", opt->env,
+                  "Describe this id only: any member of a family (Quadratic-m30-k5), a "
+                  "composite (3x-Ant-v4), with options (Quadratic-m6-k2:state=zero)");
+  add_command(sub, [opt] { return run_envs(*opt); });
 }
 
 }  // namespace posa::cli

@@ -146,6 +146,14 @@ bool is_registered(const std::string& full_id) {
   return find_family(split_options(full_id, ignored)).has_value();
 }
 
+EnvInfo describe_env(const std::string& full_id) {
+  EnvArgs ignored;
+  const std::string id = split_options(full_id, ignored);
+  const std::optional<EnvFamily> family = find_family(id);
+  if (!family) throw Error("unknown environment '" + id + "'; known: " + known_ids_text());
+  return {id, family->description, family->options};
+}
+
 std::vector<EnvInfo> list_envs() {
   Registry& r = registry();
   const std::lock_guard lock(r.mutex);

@@ -47,6 +47,9 @@ void register_env(EnvFamily family);
 void register_env(const std::string& id, const std::string& description,
                   std::function<std::unique_ptr<Env>(const EnvArgs& args)> make,
                   const std::string& options = "");
+// The description and options of the family that makes `id` (an Error
+// for an unknown id, listing the known ones).
+EnvInfo describe_env(const std::string& id);
 // Whether the registry makes `id` (options after ':' ignored).
 bool is_registered(const std::string& id);
 
