@@ -13,6 +13,7 @@
 #include "cli_runner.hpp"
 #include "posa/algo/spec.hpp"
 #include "posa/analysis/runs.hpp"
+#include "setting_values.hpp"
 
 namespace posa {
 namespace {
@@ -158,35 +159,12 @@ TEST(CliCompare, ArmsCarryTheirOwnTrainSettings) {
   EXPECT_NE(other.output.find("not of this compare"), std::string::npos) << other.output;
 }
 
-// Two values of a setting for an arm (one without a comma: the arm list is
-// comma-separated).
+// Two values of a setting: one for the arm, without a comma (the arm list
+// is comma-separated), and another for the existing run.
 std::pair<std::string, std::string> arm_and_other(const algo::Setting& s) {
-  algo::RunSpec spec;
-  std::string a = s.name == "subspaces" ? "2" : "", b = "3";
-  if (a.empty()) {
-    // Any two valid texts of the setting: its default and a changed one.
-    const std::string def = s.text(spec);
-    static const std::map<std::string, std::pair<std::string, std::string>> special{
-        {"gamma", {"0.9", "0.8"}},
-        {"baseline", {"stein", "rb"}},
-        {"covariance", {"block", "diag"}},
-        {"policy_hidden", {"32", "64,64"}},
-        {"value_hidden", {"32", "64,64"}},
-        {"critic_hidden", {"32", "64,64"}},
-        {"activation", {"relu", "tanh"}},
-        {"partition_method", {"spectral", "average"}},
-        {"partition_auto_rule", {"components", "linkage"}},
-        {"partition_statistic", {"mean-of-abs", "abs-of-mean"}},
-        {"clip", {"0.1", "0.2"}},
-        {"gae_lambda", {"0.9", "0.95"}},
-        {"critic_holdout", {"0.2", "0.1"}},
-        {"partition_smoothing", {"0.5", "0.9"}}};
-    const auto it = special.find(std::string(s.name));
-    if (it != special.end()) return it->second;
-    if (def == "true" || def == "false") return {def == "true" ? "false" : "true", def};
-    return {def == "1" ? "2" : "1", def};  // numbers: 1 lies in every range but a few above
-  }
-  return {a, b};
+  const auto& [first, second] = testing::two_values().at(std::string(s.name));
+  if (first.find(',') != std::string::npos) return {second, first};
+  return {first, second};
 }
 
 // An existing run is reused only if it was made with every setting the

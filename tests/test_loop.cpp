@@ -15,6 +15,7 @@
 #include "posa/algo/saved_policy.hpp"
 #include "posa/algo/trainer.hpp"
 #include "posa/io/checkpoint.hpp"
+#include "small_spec.hpp"
 
 namespace posa::algo {
 namespace {
@@ -22,14 +23,7 @@ namespace {
 namespace fs = std::filesystem;
 
 RunSpec small_spec() {
-  RunSpec s;
-  s.env = "Quadratic-m6-k2";
-  s.estimator = estimator::Preset::kAsdg;
-  s.steps = 6 * 256;
-  s.steps_per_iteration = 256;
-  s.envs = 2;
-  s.epochs = 2;
-  s.minibatches = 4;
+  RunSpec s = testing::small_spec("Quadratic-m6-k2", "asdg", 6);
   s.partition_warmup = 1;
   return s;
 }

@@ -12,6 +12,7 @@
 #include "posa/env/registry.hpp"
 #include "posa/io/bytes.hpp"
 #include "posa/io/checkpoint.hpp"
+#include "small_spec.hpp"
 
 namespace posa::env {
 namespace {
@@ -120,15 +121,7 @@ TEST(Registry, AnIdRegisteredTwiceIsAnError) {
 }
 
 algo::RunSpec reach_spec() {
-  algo::RunSpec s;
-  s.env = "Reach-v0";
-  s.estimator = estimator::Preset::kAdfb;
-  s.steps = 4 * 256;
-  s.steps_per_iteration = 256;
-  s.envs = 2;
-  s.epochs = 2;
-  s.minibatches = 4;
-  return s;
+  return testing::small_spec("Reach-v0", "adfb", 4);
 }
 
 // By id through the registry, or by a factory the registry never saw: the

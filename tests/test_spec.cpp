@@ -3,72 +3,18 @@
 
 #include <gtest/gtest.h>
 
-#include <map>
 #include <nlohmann/json.hpp>
 
 #include "error_matchers.hpp"
 #include "posa/algo/spec.hpp"
 #include "posa/core/error.hpp"
+#include "setting_values.hpp"
 
 namespace posa::algo {
 namespace {
 
 using testing::expect_error;
-
-// Two valid values of every setting, different from each other.
-const std::map<std::string, std::pair<std::string, std::string>>& two_values() {
-  static const std::map<std::string, std::pair<std::string, std::string>> v{
-      {"env", {"Hopper-v4", "Walker2d-v4"}},
-      {"env_arg", {"state=zero", "horizon=50"}},
-      {"estimator", {"asdg", "gadb"}},
-      {"seed", {"3", "18446744073709551615"}},
-      {"steps", {"4096", "9223372036854775807"}},
-      {"envs", {"2", "8"}},
-      {"threads", {"1", "2"}},
-      {"checkpoint_every", {"1", "5"}},
-      {"steps_per_iteration", {"1024", "4096"}},
-      {"epochs", {"3", "10"}},
-      {"minibatches", {"4", "32"}},
-      {"learning_rate", {"0.001", "3e-4"}},
-      {"anneal_lr", {"true", "false"}},
-      {"gamma", {"0.9", "0"}},
-      {"gae_lambda", {"0.9", "1"}},
-      {"clip", {"0.1", "0.3"}},
-      {"clip_value", {"false", "true"}},
-      {"value_coef", {"0.25", "1"}},
-      {"entropy_coef", {"0", "0.01"}},
-      {"max_grad_norm", {"0.5", "1"}},
-      {"adam_epsilon", {"1e-8", "1e-5"}},
-      {"normalize_obs", {"false", "true"}},
-      {"scale_reward", {"false", "true"}},
-      {"obs_clip", {"5", "10"}},
-      {"reward_clip", {"5", "10"}},
-      {"policy_hidden", {"32", "256,256"}},
-      {"value_hidden", {"32,32", "256"}},
-      {"activation", {"relu", "tanh"}},
-      {"init_log_std", {"-0.5", "0"}},
-      {"subspaces", {"2", "auto"}},
-      {"baseline", {"stein", "rb"}},
-      {"covariance", {"block", "diag"}},
-      {"critic_hidden", {"32", "64,64"}},
-      {"critic_fm", {"4", "8"}},
-      {"critic_epochs", {"2", "5"}},
-      {"critic_minibatches", {"8", "32"}},
-      {"critic_lr", {"3e-4", "0.001"}},
-      {"critic_weight_decay", {"0", "1e-4"}},
-      {"critic_replay", {"1", "4"}},
-      {"critic_holdout", {"0", "0.2"}},
-      {"critic_shrink", {"false", "true"}},
-      {"partition_method", {"spectral", "greedy"}},
-      {"partition_auto_rule", {"components", "linkage"}},
-      {"partition_tau", {"1.5", "3"}},
-      {"partition_smoothing", {"0", "0.5"}},
-      {"partition_warmup", {"0", "7"}},
-      {"partition_patience", {"1", "4"}},
-      {"partition_statistic", {"mean-of-abs", "abs-of-mean"}},
-  };
-  return v;
-}
+using testing::two_values;
 
 TEST(RunSpec, EverySettingHasOneNameAFlagADocAndTwoTestValues) {
   for (const Setting& s : settings()) {

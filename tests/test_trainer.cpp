@@ -12,19 +12,14 @@
 #include "posa/env/quadratic.hpp"
 #include "posa/estimator/surrogate.hpp"
 #include "posa/io/checkpoint.hpp"
+#include "small_spec.hpp"
 
 namespace posa::algo {
 namespace {
 
 RunSpec small_config(const std::string& env, int iterations) {
-  RunSpec c;
-  c.env = env;
-  c.envs = 2;
+  RunSpec c = testing::small_spec(env, "ppo", iterations);
   c.threads = 2;
-  c.steps_per_iteration = 256;
-  c.minibatches = 4;
-  c.epochs = 2;
-  c.steps = 256L * iterations;
   c.seed = 7;
   return c;
 }

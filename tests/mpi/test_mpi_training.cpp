@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "../param_names.hpp"
+#include "../small_spec.hpp"
 #include "posa/algo/trainer.hpp"
 #include "posa/core/error.hpp"
 #include "posa/core/rng.hpp"
@@ -80,15 +81,9 @@ void expect_identical_on_all_ranks(const std::vector<double>& mine, const std::s
 }
 
 algo::RunSpec small_config(const std::string& env, const std::string& estimator, int iterations) {
-  algo::RunSpec c;
-  c.env = env;
-  algo::set_setting(c, "estimator", estimator);
-  c.envs = 2;
+  // 512 steps per iteration over all ranks.
+  algo::RunSpec c = testing::small_spec(env, estimator, iterations, 512);
   c.threads = 1;
-  c.steps_per_iteration = 512;  // over all ranks
-  c.minibatches = 4;
-  c.epochs = 2;
-  c.steps = 512L * iterations;
   c.seed = 11;
   c.critic_epochs = 2;
   c.critic_minibatches = 4;
