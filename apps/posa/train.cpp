@@ -81,10 +81,8 @@ int run_train(TrainOptions& opt) {
   const fs::path dir = resuming          ? fs::path(opt.resume)
                        : opt.out.empty() ? algo::default_run_dir(opt.config)
                                          : fs::path(opt.out);
-  if (writer && !resuming && !opt.overwrite)
-    POSA_REQUIRE(!fs::exists(dir / "checkpoint.posa"),
-                 dir.string() + " already holds a run; use --resume " + dir.string() +
-                     ", --overwrite or another --out");
+  // The trainer first: a setting that cannot be honoured fails before an
+  // --overwrite removes the run that is there.
   std::unique_ptr<algo::Trainer> trainer = resuming
                                                ? algo::resume_trainer(dir, comm)
                                                : std::make_unique<algo::Trainer>(opt.config, &comm);

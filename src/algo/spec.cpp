@@ -215,15 +215,8 @@ struct Codec<std::vector<E>> {
 template <>
 struct Codec<estimator::Subspaces> {
   static std::string type() { return "integer|auto|true"; }
-  static estimator::Subspaces parse(std::string_view name, std::string_view text) {
-    if (text == "auto") return {.kind = estimator::Subspaces::Kind::kAuto};
-    if (text == "true") return {.kind = estimator::Subspaces::Kind::kTrue};
-    int k = 0;
-    const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), k);
-    if (ec != std::errc() || end != text.data() + text.size())
-      bad_value(name, text, "is not a number, auto or true");
-    if (k < 1) bad_value(name, text, "must be at least 1");
-    return {.kind = estimator::Subspaces::Kind::kCount, .count = k};
+  static estimator::Subspaces parse(std::string_view, std::string_view text) {
+    return estimator::parse_subspaces(std::string(text));
   }
   static std::string format(const estimator::Subspaces& v) { return estimator::to_string(v); }
   static nlohmann::json json(const estimator::Subspaces& v) { return format(v); }

@@ -11,20 +11,6 @@
 namespace posa::algo {
 namespace {
 
-// Adds the seconds since the last lap to a phase total.
-class Lap {
- public:
-  Lap() : last_(std::chrono::steady_clock::now()) {}
-  void to(double& total) {
-    const auto now = std::chrono::steady_clock::now();
-    total += std::chrono::duration<double>(now - last_).count();
-    last_ = now;
-  }
-
- private:
-  std::chrono::steady_clock::time_point last_;
-};
-
 // 1 - Var[target - prediction] / Var[target] over two array expressions of
 // the same shape, without temporaries (it runs every iteration).
 template <class Target, class Prediction>

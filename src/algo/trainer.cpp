@@ -66,13 +66,6 @@ void episode_stats(const RolloutBuffer& b, IterationStats& stats) {
       b.episode_returns.empty() ? std::nan("") : sum / static_cast<double>(stats.episodes);
 }
 
-double seconds_since(Clock::time_point& last) {
-  const auto now = Clock::now();
-  const double s = std::chrono::duration<double>(now - last).count();
-  last = now;
-  return s;
-}
-
 }  // namespace
 
 Trainer::Trainer(RunSpec spec, dist::Communicator* comm)
@@ -113,19 +106,19 @@ IterationStats Trainer::iterate() {
   fit_blocks(buffer_, state_.policy.partition().num_blocks());
   collect(spec_, state_, buffer_, workers_, times);
   episode_stats(buffer_, stats);
-  auto lap = Clock::now();
+  Lap lap;
   stats.explained_variance = compute_advantages(spec_, buffer_, *comm_);
   compute_baselines(spec_, estimator_, state_, buffer_, critic_.get(), *comm_, stats);
-  times.advantages += seconds_since(lap);
+  lap.to(times.advantages);
   update_policy_value(spec_, estimator_, state_, buffer_, update_, workers_, stats);
-  times.update += seconds_since(lap);
+  lap.to(times.update);
   if (critic_) {
     fit_critic(spec_, state_, buffer_, *critic_, stats);
-    times.critic_fit += seconds_since(lap);
+    lap.to(times.critic_fit);
   }
   if (state_.learner) {
     update_partition(state_, buffer_, *critic_, *comm_);
-    times.partition += seconds_since(lap);
+    lap.to(times.partition);
   }
   if (comm_->size() > 1) synchronize(spec_, state_, buffer_, workers_, stats);
   times.communication = comm_->seconds() - comm_start;

@@ -2,6 +2,7 @@
 // What one training iteration reports: its statistics (a row of
 // progress.csv) and the wall-clock time of its phases.
 
+#include <chrono>
 #include <string>
 
 namespace posa::algo {
@@ -24,6 +25,20 @@ struct PhaseTimes {
   // Time inside collectives with the other ranks of a distributed run,
   // waiting included (part of the phases above; 0 for one process).
   double communication = 0.0;
+};
+
+// Adds the seconds since the last lap (or construction) to a phase total.
+class Lap {
+ public:
+  Lap() : last_(std::chrono::steady_clock::now()) {}
+  void to(double& total) {
+    const auto now = std::chrono::steady_clock::now();
+    total += std::chrono::duration<double>(now - last_).count();
+    last_ = now;
+  }
+
+ private:
+  std::chrono::steady_clock::time_point last_;
 };
 
 struct IterationStats {
