@@ -1,6 +1,6 @@
 // Tests of posa/estimator: the presets, the unified surrogate with its
 // control variate, the baselines, and the unbiasedness theorem of
-// ESTIMATORS.md measured against the closed-form gradient of the quadratic
+// docs/ESTIMATORS.md measured against the closed-form gradient of the quadratic
 // task with an oracle and with a wrong critic.
 
 #include <gtest/gtest.h>
@@ -252,7 +252,7 @@ TEST(Baselines, EachKindIsWhatEstimatorsMdDefines) {
 }
 
 // ---------------------------------------------------------------------------
-// The unbiasedness theorem, measured (ESTIMATORS.md, "Verification")
+// The unbiasedness theorem, measured (docs/ESTIMATORS.md, "Verification")
 
 VarianceReport measure(const std::string& id, CriticKind critic, int repeats,
                        bool omit_correction = false) {

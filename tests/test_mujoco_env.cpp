@@ -1,6 +1,6 @@
 // MuJoCo tasks against the published definitions: the models reproduce the
 // benchmark's dynamics fixtures, and observation, reward, termination and
-// reset follow the Gymnasium v4 tasks (ENVIRONMENTS.md).
+// reset follow the Gymnasium v4 tasks (docs/ENVIRONMENTS.md).
 
 #include <gtest/gtest.h>
 

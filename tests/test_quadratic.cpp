@@ -1,4 +1,4 @@
-// Tests for the synthetic quadratic task (ENVIRONMENTS.md, "Synthetic
+// Tests for the synthetic quadratic task (docs/ENVIRONMENTS.md, "Synthetic
 // quadratic task"): id and option parsing, the drawn task, the closed-form
 // expected reward and its gradients (against Monte Carlo and finite
 // differences), the true policy gradient through a Gaussian policy, and the

@@ -1,5 +1,5 @@
 // `posa variance`: bias and variance of every estimator against the closed-form
-// gradient of a quadratic task (ESTIMATORS.md, "Verification").
+// gradient of a quadratic task (docs/ESTIMATORS.md, "Verification").
 
 #include "posa/estimator/variance.hpp"
 

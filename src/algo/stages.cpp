@@ -122,7 +122,7 @@ double compute_advantages(const RunSpec& spec, RolloutBuffer& b, dist::Communica
       b.ret[t * n + e] = static_cast<Scalar>(b.returns(e, t));
       b.val[t * n + e] = static_cast<Scalar>(b.values(e, t));
     }
-  // Advantages normalised over the batch of all ranks (ESTIMATORS.md: mean
+  // Advantages normalised over the batch of all ranks (docs/ESTIMATORS.md: mean
   // 0, std 1); two passes, as over one batch.
   double sums[2] = {b.adv.cast<double>().sum(), static_cast<double>(b.adv.size())};
   comm.sum(sums, 2);
@@ -158,7 +158,7 @@ void compute_baselines(const RunSpec& spec, const estimator::EstimatorSpec& esti
   stats.critic_loss = std::nan("");
   stats.critic_explained_variance = std::nan("");
   if (critic == nullptr) return;
-  // The critic as it stood before it saw this batch (ESTIMATORS.md: no
+  // The critic as it stood before it saw this batch (docs/ESTIMATORS.md: no
   // sample's baseline may depend on its own action through the fit).
   critic->q.value(b.obs, b.act, b.q);
   stats.critic_explained_variance =

@@ -45,7 +45,7 @@ const char* preset_names() {
 
 namespace {
 
-// Each preset's own choices (ESTIMATORS.md); a count of 0 blocks is one
+// Each preset's own choices (docs/ESTIMATORS.md); a count of 0 blocks is one
 // block per action dimension.
 struct PresetChoices {
   Preset preset;

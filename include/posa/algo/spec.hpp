@@ -71,7 +71,7 @@ using Strings = std::vector<std::string>;
   X(value_hidden, Sizes, (Sizes{64, 64}), "", positive(), "value hidden layer sizes")              \
   X(activation, nn::Activation, nn::Activation::kTanh, "", any(), "hidden activation: tanh or relu") \
   X(init_log_std, double, 0.0, "", any(), "initial log standard deviation of the policy")         \
-  /* the estimator (ESTIMATORS.md); unset: the preset's choice */                                  \
+  /* the estimator (docs/ESTIMATORS.md); unset: the preset's choice */                             \
   X(subspaces, std::optional<estimator::Subspaces>, std::nullopt, "", any(),                       \
     "action blocks K: a number, auto (learned K) or true (the task's known partition); "           \
     "default the preset's")                                                                        \

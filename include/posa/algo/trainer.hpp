@@ -1,6 +1,6 @@
 #pragma once
 // The training loop of one run: PPO with GAE on the unified per-block
-// surrogate (ESTIMATORS.md), as the stages of stages.hpp and update.hpp on
+// surrogate (docs/ESTIMATORS.md), as the stages of stages.hpp and update.hpp on
 // the run's specification, state and scratch buffers. Rollouts come from a
 // VecEnv with batched policy inference; every buffer is sized once, so
 // neither the step loop nor the minibatch loop allocates.

@@ -1,5 +1,5 @@
 #pragma once
-// The wide & deep advantage critic of ESTIMATORS.md:
+// The wide & deep advantage critic of docs/ESTIMATORS.md:
 //   Q(s, a) = beta_1 A_wide(s, a) + beta_2 A_deep(s, a)
 //   A_wide  = w0(s) + w1(s)^T a + 1/2 sum_i d_i(s) a_i^2 + sum_{i<j} (V(s) V(s)^T)_ij a_i a_j
 //   A_deep  = an MLP on [s, a]

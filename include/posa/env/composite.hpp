@@ -1,5 +1,5 @@
 #pragma once
-// `Nx-<id>`: N independent copies of a task side by side (ENVIRONMENTS.md,
+// `Nx-<id>`: N independent copies of a task side by side (docs/ENVIRONMENTS.md,
 // "Composite tasks"). Observations and actions concatenate, rewards add,
 // and the episode ends when any copy terminates. The action blocks are
 // known (one per copy, refined by the copy's own blocks where it has

@@ -1,5 +1,5 @@
 #pragma once
-// The synthetic quadratic task (ENVIRONMENTS.md, "Synthetic quadratic task";
+// The synthetic quadratic task (docs/ENVIRONMENTS.md, "Synthetic quadratic task";
 // the seed paper's synthetic setting): M action dims in K interacting
 // blocks, reward r = -(a - W s)^T H (a - W s) / M with block-diagonal H
 // under a hidden permutation of the dims.

@@ -38,7 +38,7 @@ enum class HessianStatistic {
   // mean cancels it, where taking |.| first rectifies it into a floor that
   // buries the structure (docs/RESULTS.md has the measurement).
   kAbsOfMean,
-  // mean_b |offdiag(V V^T)|: ESTIMATORS.md's literal form, which also keeps
+  // mean_b |offdiag(V V^T)|: docs/ESTIMATORS.md's literal form, which also keeps
   // interactions whose sign changes with the state.
   kMeanOfAbs,
 };

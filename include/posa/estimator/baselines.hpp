@@ -1,5 +1,5 @@
 #pragma once
-// The per-block baselines of ESTIMATORS.md for a batch, computed once per
+// The per-block baselines of docs/ESTIMATORS.md for a batch, computed once per
 // iteration with the critic as it stood before it saw the batch:
 //   none:  b_k = 0
 //   rb:    b_k = Q(s, (mu_old_k(s), a_{-k}))   (block k's own action replaced by its old mean)

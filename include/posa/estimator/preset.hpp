@@ -1,5 +1,5 @@
 #pragma once
-// The four estimator presets of ESTIMATORS.md as one specification of the
+// The four estimator presets of docs/ESTIMATORS.md as one specification of the
 // unified per-block surrogate: which partition, which baseline, which
 // covariance. Every part can be overridden, so an ablation is one setting
 // away.

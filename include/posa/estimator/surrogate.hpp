@@ -1,5 +1,5 @@
 #pragma once
-// The unified per-block clipped surrogate of ESTIMATORS.md. For sample b
+// The unified per-block clipped surrogate of docs/ESTIMATORS.md. For sample b
 // and block k, with rho_k = exp(logp_k - logp_old_k) and the block's
 // advantage A_k = Ahat - b_k (the baseline already subtracted):
 //   L_k  = min(rho_k A_k, clip(rho_k, 1 - eps, 1 + eps) A_k)

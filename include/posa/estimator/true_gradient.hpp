@@ -1,6 +1,6 @@
 #pragma once
 // The exact policy objective of the quadratic task and its gradient: the
-// reference every estimator is measured against (ESTIMATORS.md,
+// reference every estimator is measured against (docs/ESTIMATORS.md,
 // "Verification"). J(theta) = mean over fixed states of E[r | s] under
 // pi_theta = N(mu_theta(obs), L_theta L_theta^T), in closed form.
 

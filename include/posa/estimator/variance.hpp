@@ -1,5 +1,5 @@
 #pragma once
-// The variance instrument of ESTIMATORS.md, "Verification": on a quadratic
+// The variance instrument of docs/ESTIMATORS.md, "Verification": on a quadratic
 // task (whose policy gradient is known in closed form), a fixed policy and
 // fixed states, many independent action draws give many single-batch
 // gradient estimates per estimator; their mean against the true gradient is

@@ -1,6 +1,6 @@
 #pragma once
 // Learning the partition of the action dims from the critic's action
-// Hessian (ESTIMATORS.md, "Learning the partition"): each iteration's
+// Hessian (docs/ESTIMATORS.md, "Learning the partition"): each iteration's
 // statistic H_t = mean over the batch of |offdiag(V(s) V(s)^T)| is smoothed
 // over iterations, and the smoothed matrix is split into blocks.
 //

@@ -1,6 +1,6 @@
 #pragma once
 // Splitting the action dims into blocks from a graph of interaction
-// weights (ESTIMATORS.md, "Learning the partition"): w(i, j) >= 0 says how
+// weights (docs/ESTIMATORS.md, "Learning the partition"): w(i, j) >= 0 says how
 // strongly dims i and j interact; a good split keeps heavy edges inside
 // blocks. Exact minimum K-cut is hard, so several heuristics are offered.
 //

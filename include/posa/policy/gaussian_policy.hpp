@@ -1,7 +1,7 @@
 #pragma once
 // Gaussian policy pi(a|s) = N(mu(s), L L^T) with a mean network and a
 // state-independent covariance factor L that follows an action Partition
-// (ESTIMATORS.md, "Notation"):
+// (docs/ESTIMATORS.md, "Notation"):
 //   - L is lower triangular in the original dimension order and L_ij = 0
 //     whenever i and j lie in different blocks, so Sigma is block-diagonal
 //     and log pi(a|s) = sum_k log pi_k(a_{B_k}|s);
@@ -90,7 +90,7 @@ class GaussianPolicyT {
   void init(Rng& rng);
 
   // Changes the partition: entries of L that now cross blocks are set to
-  // zero, the rest are kept (ESTIMATORS.md).
+  // zero, the rest are kept (docs/ESTIMATORS.md).
   void set_partition(const Partition& partition);
 
   // The factor L (act_dim x act_dim).

@@ -7,7 +7,7 @@
 
 // Task definitions follow Gymnasium's MuJoCo v4 environments (reward
 // weights, health ranges, observation layout, reset noise), as tabulated
-// in ENVIRONMENTS.md. With terminate_when_unhealthy (the v4 default) the
+// in docs/ENVIRONMENTS.md. With terminate_when_unhealthy (the v4 default) the
 // healthy reward is paid on every step, the terminal one included.
 
 namespace posa::env {

@@ -1,5 +1,5 @@
 #pragma once
-// The Gymnasium v4 locomotion tasks (ENVIRONMENTS.md, "MuJoCo tasks"):
+// The Gymnasium v4 locomotion tasks (docs/ENVIRONMENTS.md, "MuJoCo tasks"):
 // observation, reward, termination and reset of each, on posa's models.
 
 #include <memory>
