@@ -1,3 +1,4 @@
+// The settings table: parsing, checking and JSON of every setting of a run (spec.hpp).
 #include "posa/algo/spec.hpp"
 
 #include <charconv>

@@ -1,3 +1,4 @@
+// The stages of a training iteration (see stages.hpp for the order and contracts).
 #include "posa/algo/stages.hpp"
 
 #include <algorithm>
