@@ -56,15 +56,44 @@ if(POSA_SANITIZE)
                                               -fno-sanitize-recover=undefined)
   target_link_options(posa_flags INTERFACE -fsanitize=address,undefined)
 endif()
-# Eigen must not spawn its own threads: posa schedules work itself.
-target_compile_definitions(posa_flags INTERFACE EIGEN_DONT_PARALLELIZE)
+# Every target of this build takes its flags; the installed package
+# passes none of them on (a consumer compiles with its own).
+target_link_libraries(posa_warnings INTERFACE posa_flags)
+
+# What every program that includes posa's headers must agree on, installed
+# with the package (posa::abi):
+# - Eigen must not spawn its own threads: posa schedules work itself.
+# - One alignment of Eigen's storage whatever the instruction set: by
+#   default it follows -march (64 bytes with AVX-512, 16 without), and a
+#   consumer compiled without posa's -march=native would then allocate and
+#   free posa's matrices with a different aligned allocator, corrupting
+#   the heap, and lay out fixed-size members differently.
+add_library(posa_abi INTERFACE)
+set_target_properties(posa_abi PROPERTIES EXPORT_NAME abi)
+target_compile_definitions(posa_abi INTERFACE EIGEN_DONT_PARALLELIZE EIGEN_MAX_ALIGN_BYTES=64
+                                              EIGEN_MAX_STATIC_ALIGN_BYTES=64)
+
+include(GNUInstallDirs)
+# Models are found relative to the running executable (bin/ -> this path),
+# in the build tree and after installation alike.
+file(RELATIVE_PATH POSA_MODEL_DIR_FROM_BIN ${CMAKE_INSTALL_FULL_BINDIR}
+     ${CMAKE_INSTALL_FULL_DATADIR}/posa/models)
 
 add_subdirectory(src)
 add_subdirectory(apps/posa)
+include(cmake/install.cmake)
 
 if(POSA_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
+  # Install, build the example against the installed package, run it. The
+  # sanitizer build is left out: its library needs the sanitizer runtime
+  # in every consumer, which an installed package does not impose.
+  if(NOT POSA_SANITIZE)
+    add_test(NAME install.example COMMAND bash ${PROJECT_SOURCE_DIR}/scripts/test-install.sh
+                                          ${PROJECT_BINARY_DIR})
+    set_tests_properties(install.example PROPERTIES TIMEOUT 900)
+  endif()
 endif()
 if(POSA_BUILD_BENCH)
   find_package(benchmark REQUIRED)

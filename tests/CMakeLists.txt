@@ -1,12 +1,27 @@
 find_package(GTest REQUIRED)
 include(GoogleTest)
 
+# Environment plugins of the tests (posa/env/plugin.hpp): built against the
+# headers only, as a user's are.
+set(POSA_TEST_PLUGINS broken_env duplicate_id wrong_abi no_entry)
+foreach(plugin ${POSA_TEST_PLUGINS})
+  add_library(posa_test_${plugin} MODULE plugins/${plugin}_plugin.cpp)
+  target_link_libraries(posa_test_${plugin} PRIVATE posa::plugin posa_warnings)
+endforeach()
+
 file(GLOB POSA_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
 add_executable(posa_tests ${POSA_TEST_SOURCES})
-target_link_libraries(posa_tests PRIVATE posa GTest::gtest GTest::gtest_main posa_warnings)
+# Loads the test plugins, so it exports the whole library as posa does.
+set_target_properties(posa_tests PROPERTIES ENABLE_EXPORTS ON)
+target_link_libraries(posa_tests PRIVATE "$<LINK_LIBRARY:WHOLE_ARCHIVE,posa>" GTest::gtest
+                                         GTest::gtest_main posa_warnings)
 target_compile_definitions(posa_tests PRIVATE POSA_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data"
-                                              POSA_CLI_PATH="$<TARGET_FILE:posa_cli>")
+                                              POSA_CLI_PATH="$<TARGET_FILE:posa_cli>"
+                                              POSA_TEST_PLUGIN_DIR="$<TARGET_FILE_DIR:posa_test_broken_env>")
 add_dependencies(posa_tests posa_cli)
+foreach(plugin ${POSA_TEST_PLUGINS})
+  add_dependencies(posa_tests posa_test_${plugin})
+endforeach()
 gtest_discover_tests(posa_tests DISCOVERY_TIMEOUT 60)
 
 # The allocation-counting test replaces the C allocator, which the

@@ -13,6 +13,7 @@ inline const std::map<std::string, std::pair<std::string, std::string>>& two_val
   static const std::map<std::string, std::pair<std::string, std::string>> v{
       {"env", {"Hopper-v4", "Walker2d-v4"}},
       {"env_arg", {"state=zero", "horizon=50"}},
+      {"env_plugin", {"/opt/tasks/libmine.so", "/opt/tasks/libother.so"}},
       {"estimator", {"asdg", "gadb"}},
       {"seed", {"3", "18446744073709551615"}},
       {"steps", {"4096", "9223372036854775807"}},

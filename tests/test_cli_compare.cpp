@@ -174,8 +174,8 @@ TEST(CliCompare, ChecksEverySettingOfAnExistingRun) {
   const fs::path d = fresh_dir("compare-every");
   int checked = 0;
   for (const algo::Setting& s : algo::settings()) {
-    for (const char* own :
-         {"env", "env_arg", "estimator", "seed", "steps", "threads", "checkpoint_every"})
+    for (const char* own : {"env", "env_arg", "env_plugin", "estimator", "seed", "steps", "threads",
+                            "checkpoint_every"})
       if (s.name == own) goto next;
     {
       const auto [value, other] = arm_and_other(s);

@@ -12,6 +12,7 @@
 #include "commands.hpp"
 #include "posa/algo/trainer.hpp"
 #include "posa/env/mujoco/locomotion.hpp"
+#include "posa/env/plugin.hpp"
 #include "posa/env/registry.hpp"
 #include "posa/env/vec_env.hpp"
 
@@ -23,6 +24,7 @@ using Clock = std::chrono::steady_clock;
 struct BenchOptions {
   bool json = false;
   std::vector<std::string> envs;
+  std::vector<std::string> plugins;
   double seconds = 1.0;
   int num_envs = 16;
   int train_iterations = 5;
@@ -227,6 +229,7 @@ TaskFigures measure_task(const std::string& id, const BenchOptions& opt) {
 }
 
 int run_bench(const BenchOptions& opt) {
+  env::load_env_plugins(opt.plugins);
   std::vector<std::string> ids = opt.envs;
   if (ids.empty())
     ids = {"Hopper-v4", "Walker2d-v4", "HalfCheetah-v4",
@@ -308,6 +311,7 @@ void register_bench(CLI::App& app) {
   CLI::App* sub = app.add_subcommand("bench", "Throughput of physics and batched environments");
   sub->add_flag("--json", opt->json, "Print JSON");
   sub->add_option("--env", opt->envs, "Limit to these environment ids");
+  sub->add_option("--env-plugin", opt->plugins, "Shared library adding tasks (repeatable)");
   sub->add_option("--seconds", opt->seconds,
                   "Measuring time per figure, split into interleaved 0.1 s windows")
       ->check(CLI::Range(0.05, 600.0));

@@ -32,6 +32,7 @@ std::vector<FileSetting> read_settings_file(const std::string& path);
 
 void register_demo(CLI::App& app);
 void register_envs(CLI::App& app);
+void register_check_env(CLI::App& app);
 void register_bench(CLI::App& app);
 void register_train(CLI::App& app);
 void register_eval(CLI::App& app);

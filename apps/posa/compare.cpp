@@ -25,6 +25,7 @@
 #include "plot.hpp"
 #include "posa/algo/saved_policy.hpp"
 #include "posa/algo/spec.hpp"
+#include "posa/algo/task.hpp"
 #include "posa/analysis/runs.hpp"
 #include "posa/core/error.hpp"
 #include "posa/env/registry.hpp"
@@ -43,6 +44,7 @@ extern "C" void on_compare_signal(int) {
 struct CompareOptions {
   std::string env;
   std::vector<std::string> env_args;
+  std::vector<std::string> env_plugins;  // absolute paths
   std::vector<std::string> estimators{"ppo", "gadb", "adfb", "asdg"};
   std::vector<std::uint64_t> seeds{1, 2, 3};
   long steps = 0;
@@ -63,7 +65,7 @@ struct Arm {
 
 // Settings posa compare sets for every run itself.
 bool set_by_compare(std::string_view name) {
-  for (const char* own : {"env", "env_arg", "estimator", "seed", "steps", "threads"})
+  for (const char* own : {"env", "env_arg", "env_plugin", "estimator", "seed", "steps", "threads"})
     if (name == own) return true;
   return false;
 }
@@ -129,6 +131,7 @@ algo::RunSpec intended_spec(const Pair& p, const CompareOptions& opt) {
     }
   spec.env = opt.env;
   spec.env_arg = opt.env_args;
+  spec.env_plugin = opt.env_plugins;
   spec.estimator = p.arm.preset;
   spec.seed = p.seed;
   spec.steps = opt.steps;
@@ -217,6 +220,10 @@ std::vector<std::string> train_args(const Pair& p, const CompareOptions& opt, Ru
     a.emplace_back("--env-arg");
     a.push_back(e);
   }
+  for (const auto& plugin : opt.env_plugins) {
+    a.emplace_back("--env-plugin");
+    a.push_back(plugin);
+  }
   for (const auto& [setting, value] : p.arm.settings) {
     a.push_back(setting->flag());
     a.push_back(value);
@@ -294,9 +301,11 @@ nlohmann::ordered_json summarize(const CompareOptions& opt, const std::vector<Pa
 
 int run_compare(const CompareOptions& opt) {
   {
-    env::EnvArgs args;
-    for (const auto& item : opt.env_args) env::parse_env_arg(item, args);
-    env::make_env(opt.env, args);  // a bad id or option fails before anything starts
+    algo::RunSpec task;
+    task.env = opt.env;
+    task.env_arg = opt.env_args;
+    task.env_plugin = opt.env_plugins;
+    algo::make_task(task);  // a bad id, option or plugin fails before anything starts
   }
   POSA_REQUIRE(opt.steps > 0, "--steps must be positive");
   POSA_REQUIRE(!opt.estimators.empty() && !opt.seeds.empty(),
@@ -416,6 +425,8 @@ void register_compare(CLI::App& app) {
       "compare", "Train every (estimator, seed) pair and compare final and AUC returns");
   sub->add_option("--env", opt->env, "Environment id (see posa envs)")->required();
   sub->add_option("--env-arg", opt->env_args, "Task option key=value (repeatable)");
+  sub->add_option("--env-plugin", opt->env_plugins,
+                  "Shared library adding tasks (repeatable; see posa envs)");
   sub->add_option("--estimators", opt->estimators,
                   "Comma-separated presets, each optionally with posa train settings: "
                   "asdg:subspaces=2:critic-epochs=2")
@@ -437,7 +448,10 @@ void register_compare(CLI::App& app) {
       ->capture_default_str();
   sub->add_option("--train-config", opt->train_config,
                   "A posa train --config file applied to every run");
-  add_command(sub, [opt] { return run_compare(*opt); });
+  add_command(sub, [opt] {
+    opt->env_plugins = algo::absolute_paths(opt->env_plugins);
+    return run_compare(*opt);
+  });
 }
 
 }  // namespace posa::cli

@@ -4,6 +4,7 @@
 #include <nlohmann/json.hpp>
 
 #include "commands.hpp"
+#include "posa/env/plugin.hpp"
 #include "posa/env/registry.hpp"
 
 namespace posa::cli {
@@ -12,31 +13,32 @@ namespace {
 struct EnvsOptions {
   bool json = false;
   std::string env;  // one id (any family member, composite or option string)
+  std::vector<std::string> plugins;
 };
 
-nlohmann::json describe(const std::string& id, const std::string& description,
-                        const std::string& options) {
+nlohmann::json describe(const std::string& id, const env::EnvInfo& info) {
   const auto e = env::make_env(id);
   nlohmann::json row{{"id", id},
                      {"obs_dim", e->obs_dim()},
                      {"act_dim", e->act_dim()},
                      {"horizon", e->horizon()},
-                     {"description", description}};
+                     {"description", info.description},
+                     {"source", info.source}};
   if (!e->model_xml().empty()) row["model_xml"] = e->model_xml();
   if (auto p = e->true_partition()) row["true_partition"] = p->blocks();
-  if (!options.empty()) row["options"] = options;
+  if (!info.options.empty()) row["options"] = info.options;
   return row;
 }
 
 int run_envs(const EnvsOptions& opt) {
   const bool json = opt.json;
+  env::load_env_plugins(opt.plugins);
   nlohmann::json out = nlohmann::json::array();
   if (!opt.env.empty()) {
     const env::EnvInfo info = env::describe_env(opt.env);
-    out.push_back(describe(opt.env, info.description, info.options));
+    out.push_back(describe(opt.env, info));
   } else {
-    for (const auto& info : env::list_envs())
-      out.push_back(describe(info.id, info.description, info.options));
+    for (const auto& info : env::list_envs()) out.push_back(describe(info.id, info));
   }
   if (json) {
     if (!opt.env.empty()) {
@@ -60,6 +62,8 @@ int run_envs(const EnvsOptions& opt) {
       }
       std::printf("%-20s %24s  true partition %s\n", "", "", blocks.c_str());
     }
+    if (row["source"] != "posa")
+      std::printf("%-20s %24s  from %s\n", "", "", row["source"].get<std::string>().c_str());
     if (row.contains("model_xml"))
       std::printf("%-20s %24s  model %s\n", "", "", row["model_xml"].get<std::string>().c_str());
   }
@@ -89,6 +93,7 @@ void register_envs(CLI::App& app) {
   sub->add_option("--env", opt->env,
                   "Describe this id only: any member of a family (Quadratic-m30-k5), a "
                   "composite (3x-Ant-v4), with options (Quadratic-m6-k2:state=zero)");
+  sub->add_option("--env-plugin", opt->plugins, "Shared library adding tasks (repeatable)");
   add_command(sub, [opt] { return run_envs(*opt); });
 }
 

@@ -8,6 +8,7 @@
 
 #include "commands.hpp"
 #include "posa/algo/saved_policy.hpp"
+#include "posa/algo/task.hpp"
 #include "posa/core/error.hpp"
 #include "posa/env/registry.hpp"
 #include "posa/io/checkpoint.hpp"
@@ -26,9 +27,7 @@ struct EvalOptions {
 int run_eval(const EvalOptions& opt) {
   algo::SavedPolicy saved = algo::read_policy(std::filesystem::path(opt.run));
   const algo::RunSpec& cfg = saved.spec;
-  env::EnvArgs args;
-  for (const auto& a : cfg.env_arg) env::parse_env_arg(a, args);
-  auto e = env::make_env(cfg.env, args);
+  auto e = algo::make_task(cfg);
   const policy::GaussianPolicy& pi = saved.policy;
   policy::GaussianPolicy::Workspace ws;
   MatrixD obs(e->obs_dim(), 1);

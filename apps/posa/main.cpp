@@ -16,6 +16,7 @@ int main(int argc, char** argv) {
   app.require_subcommand(1);
   posa::cli::register_demo(app);
   posa::cli::register_envs(app);
+  posa::cli::register_check_env(app);
   posa::cli::register_train(app);
   posa::cli::register_eval(app);
   posa::cli::register_variance(app);

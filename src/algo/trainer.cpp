@@ -5,6 +5,7 @@
 #include <nlohmann/json.hpp>
 
 #include "posa/algo/saved_policy.hpp"
+#include "posa/algo/task.hpp"
 #include "posa/core/error.hpp"
 #include "posa/env/registry.hpp"
 #include "posa/io/bytes.hpp"
@@ -22,14 +23,9 @@ dist::Communicator* or_single(dist::Communicator* comm) {
 
 RunSpec validated(RunSpec spec, const dist::Communicator& comm) {
   spec.ranks = comm.size();
+  spec.env_plugin = absolute_paths(spec.env_plugin);
   spec.validate();
   return spec;
-}
-
-env::EnvArgs parse_args(const std::vector<std::string>& items) {
-  env::EnvArgs args;
-  for (const auto& item : items) env::parse_env_arg(item, args);
-  return args;
 }
 
 // The specification with the estimator's and the task's choices made, so
@@ -77,8 +73,7 @@ Trainer::Trainer(RunSpec spec, env::EnvFactory make_env, dist::Communicator* com
 
 Trainer::Trainer(RunSpec&& spec, env::EnvFactory&& make_env, dist::Communicator* comm, int)
     : comm_(comm),
-      envs_(make_env ? std::move(make_env) : env::env_factory(spec.env, parse_args(spec.env_arg)),
-            spec.envs, spec.threads, spec.seed,
+      envs_(make_env ? std::move(make_env) : task_factory(spec), spec.envs, spec.threads, spec.seed,
             static_cast<std::uint64_t>(comm_->rank()) * static_cast<std::uint64_t>(spec.envs)),
       spec_(resolved(std::move(spec), envs_)),
       estimator_(estimator_of(spec_, envs_.act_dim())),

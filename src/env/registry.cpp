@@ -4,11 +4,13 @@
 #include <optional>
 #include <regex>
 #include <sstream>
+#include <utility>
 
 #include "posa/core/error.hpp"
 #include "posa/env/composite.hpp"
 #include "posa/env/mujoco/locomotion.hpp"
 #include "posa/env/quadratic.hpp"
+#include "registration_source.hpp"
 
 namespace posa::env {
 namespace {
@@ -76,9 +78,20 @@ std::vector<EnvFamily> builtin_families() {
   return out;
 }
 
+// A family and what registered it (EnvInfo::source).
+struct Registered : EnvFamily {
+  std::string source;
+};
+
+std::vector<Registered> posa_families() {
+  std::vector<Registered> out;
+  for (auto& f : builtin_families()) out.push_back({std::move(f), "posa"});
+  return out;
+}
+
 struct Registry {
   std::mutex mutex;
-  std::vector<EnvFamily> families = builtin_families();
+  std::vector<Registered> families = posa_families();
 };
 
 Registry& registry() {
@@ -91,7 +104,7 @@ bool family_matches(const EnvFamily& f, const std::string& id) {
 }
 
 // The family that makes `id`, copied out of the lock; null if none.
-std::optional<EnvFamily> find_family(const std::string& id) {
+std::optional<Registered> find_family(const std::string& id) {
   Registry& r = registry();
   const std::lock_guard lock(r.mutex);
   for (const auto& f : r.families)
@@ -126,7 +139,7 @@ void register_env(EnvFamily family) {
     for (const auto& f : r.families)
       POSA_REQUIRE(!family_matches(f, id) && f.name != id,
                    "environment '" + id + "' is already registered (" + f.name + ")");
-  r.families.push_back(std::move(family));
+  r.families.push_back({std::move(family), detail::registration_source()});
 }
 
 void register_env(const std::string& id, const std::string& description,
@@ -135,10 +148,13 @@ void register_env(const std::string& id, const std::string& description,
   POSA_REQUIRE(make != nullptr, "environment " + id + " has no make function");
   POSA_REQUIRE(id.find(':') == std::string::npos && id.find(',') == std::string::npos,
                "environment id '" + id + "' may not hold ':' or ','");
-  register_env(EnvFamily{
-      id, description, options, {id}, nullptr, [make](const std::string&, const EnvArgs& args) {
-        return make(args);
-      }});
+  EnvFamily family;
+  family.name = id;
+  family.description = description;
+  family.options = options;
+  family.members = {id};
+  family.make = [make](const std::string&, const EnvArgs& args) { return make(args); };
+  register_env(std::move(family));
 }
 
 bool is_registered(const std::string& full_id) {
@@ -149,9 +165,9 @@ bool is_registered(const std::string& full_id) {
 EnvInfo describe_env(const std::string& full_id) {
   EnvArgs ignored;
   const std::string id = split_options(full_id, ignored);
-  const std::optional<EnvFamily> family = find_family(id);
+  const std::optional<Registered> family = find_family(id);
   if (!family) throw Error("unknown environment '" + id + "'; known: " + known_ids_text());
-  return {id, family->description, family->options};
+  return {id, family->description, family->options, family->source};
 }
 
 std::vector<EnvInfo> list_envs() {
@@ -159,7 +175,7 @@ std::vector<EnvInfo> list_envs() {
   const std::lock_guard lock(r.mutex);
   std::vector<EnvInfo> out;
   for (const auto& f : r.families)
-    for (const auto& id : f.members) out.push_back({id, f.description, f.options});
+    for (const auto& id : f.members) out.push_back({id, f.description, f.options, f.source});
   return out;
 }
 
@@ -167,7 +183,7 @@ std::unique_ptr<Env> make_env(const std::string& full_id, const EnvArgs& extra) 
   EnvArgs args;
   const std::string id = split_options(full_id, args);
   for (const auto& [k, v] : extra) args[k] = v;
-  const std::optional<EnvFamily> family = find_family(id);
+  const std::optional<Registered> family = find_family(id);
   if (!family) throw Error("unknown environment '" + id + "'; known: " + known_ids_text());
   auto env = family->make(id, args);
   POSA_REQUIRE(env != nullptr, "environment " + id + ": its make function returned nothing");
@@ -194,6 +210,24 @@ std::string known_ids_text() {
 }
 
 }  // namespace
+
+namespace detail {
+namespace {
+thread_local std::string current_source = "program";
+}  // namespace
+
+RegistrationSource::RegistrationSource(std::string source)
+    : previous_(std::exchange(current_source, std::move(source))) {}
+
+RegistrationSource::~RegistrationSource() {
+  current_source = std::move(previous_);
+}
+
+const std::string& registration_source() {
+  return current_source;
+}
+
+}  // namespace detail
 
 EnvFactory env_factory(const std::string& id, const EnvArgs& args) {
   make_env(id, args);  // fail now, with the message, not inside a worker

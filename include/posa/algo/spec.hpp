@@ -38,6 +38,9 @@ using Strings = std::vector<std::string>;
   /* the task and the run */                                                                       \
   X(env, std::string, "Hopper-v4", "", any(), "environment id (see posa envs)")                   \
   X(env_arg, Strings, {}, "", any(), "task option key=value (repeatable)")                         \
+  X(env_plugin, Strings, {}, "", any(),                                                            \
+    "shared library adding tasks (repeatable); recorded, so eval, resume and compare load it "     \
+    "again")                                                                                       \
   X(estimator, estimator::Preset, estimator::Preset::kPpo, "", any(),                              \
     "estimator preset: ppo, gadb, adfb or asdg")                                                   \
   X(seed, std::uint64_t, 1, "", any(), "random seed")                                              \

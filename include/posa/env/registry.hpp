@@ -24,6 +24,7 @@ struct EnvInfo {
   std::string id;  // canonical id (without options)
   std::string description;
   std::string options;  // documentation of the accepted options, empty if none
+  std::string source;   // "posa", "program" (register_env), or the plugin file that registered it
 };
 
 using EnvMaker = std::function<std::unique_ptr<Env>(const std::string& id, const EnvArgs& args)>;

@@ -2,6 +2,7 @@
 
 #include <cstdlib>
 #include <cstring>
+#include <filesystem>
 #include <map>
 #include <mutex>
 
@@ -12,7 +13,14 @@ namespace posa::env {
 
 std::string model_dir() {
   if (const char* dir = std::getenv("POSA_MODEL_DIR"); dir != nullptr && *dir != '\0') return dir;
-  return POSA_MODEL_DIR;
+  std::error_code ec;
+  const std::filesystem::path exe = std::filesystem::read_symlink("/proc/self/exe", ec);
+  if (!ec) {
+    const std::filesystem::path beside =
+        (exe.parent_path() / POSA_MODEL_DIR_FROM_BIN).lexically_normal();
+    if (std::filesystem::is_directory(beside, ec)) return beside.string();
+  }
+  return POSA_INSTALLED_MODEL_DIR;
 }
 
 std::shared_ptr<const mjModel> load_model(const std::string& path) {

@@ -14,8 +14,11 @@
 
 namespace posa::env {
 
-// The directory holding posa's MJCF files: $POSA_MODEL_DIR if set, else the
-// models/ directory of the source tree posa was built from.
+// The directory holding posa's MJCF files: $POSA_MODEL_DIR if set, else
+// share/posa/models beside the running executable's bin/ directory (where
+// the build tree and an installed posa both have them; a relocated
+// installation still finds its own), else the installation's directory
+// (for programs of a user's own that link posa).
 std::string model_dir();
 // Loads (once per path and process) and returns a compiled model; an Error
 // carrying MuJoCo's message if the file cannot be loaded.
