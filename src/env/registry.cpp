@@ -46,14 +46,12 @@ std::vector<EnvFamily> builtin_families() {
   std::vector<EnvFamily> out;
   for (const auto& id : locomotion_ids())
     out.push_back({id,
-                   "MuJoCo locomotion (Gymnasium v4 semantics)",
-                   "",
+                   "MuJoCo locomotion (Gymnasium v4 semantics, v5 options)",
+                   locomotion_options_help(id),
                    {id},
                    nullptr,
                    [](const std::string& name, const EnvArgs& args) -> std::unique_ptr<Env> {
-                     if (!args.empty())
-                       throw Error(name + " takes no options (got '" + args.begin()->first + "')");
-                     return make_locomotion(name);
+                     return make_locomotion(name, args);
                    }});
   out.push_back({"<N>x-<id>",
                  "composite: independent copies side by side, one action block per copy",

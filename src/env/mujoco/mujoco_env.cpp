@@ -15,6 +15,21 @@ std::string model_dir() {
   return POSA_MODEL_DIR;
 }
 
+namespace {
+
+// MuJoCo's message with its line breaks (and the spaces around them) as one space.
+std::string one_line(const std::string& text) {
+  std::string out;
+  for (char c : text) {
+    const bool space = c == '\n' || c == '\r' || c == ' ';
+    if (!space || (!out.empty() && out.back() != ' ')) out += space ? ' ' : c;
+  }
+  while (!out.empty() && out.back() == ' ') out.pop_back();
+  return out;
+}
+
+}  // namespace
+
 std::shared_ptr<const mjModel> load_model(const std::string& path) {
   static std::mutex mutex;
   static std::map<std::string, std::shared_ptr<const mjModel>> cache;
@@ -22,7 +37,7 @@ std::shared_ptr<const mjModel> load_model(const std::string& path) {
   if (auto it = cache.find(path); it != cache.end()) return it->second;
   char error[1000] = "";
   mjModel* m = mj_loadXML(path.c_str(), nullptr, error, sizeof error);
-  POSA_REQUIRE(m != nullptr, "cannot load MuJoCo model " + path + ": " + error);
+  POSA_REQUIRE(m != nullptr, "cannot load MuJoCo model " + path + ": " + one_line(error));
   std::shared_ptr<const mjModel> model(
       m, [](const mjModel* p) { mj_deleteModel(const_cast<mjModel*>(p)); });
   cache[path] = model;
@@ -30,9 +45,7 @@ std::shared_ptr<const mjModel> load_model(const std::string& path) {
 }
 
 MujocoEnv::MujocoEnv(MujocoTaskSpec spec)
-    : spec_(std::move(spec)),
-      path_(model_dir() + "/" + spec_.model_file),
-      model_(load_model(path_)) {
+    : spec_(std::move(spec)), model_(load_model(spec_.model_path)) {
   data_ = mj_makeData(model_.get());
   POSA_REQUIRE(data_ != nullptr, spec_.id + ": MuJoCo could not allocate its data");
   const int nu = model_->nu;

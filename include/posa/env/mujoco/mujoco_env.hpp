@@ -1,8 +1,8 @@
 #pragma once
 // The MuJoCo task base: loads an MJCF model (shared, read-only, between all
 // environments of a task), applies clipped controls for `frame_skip`
-// simulator steps, resets with noise, and leaves observation, reward and
-// termination to the task.
+// simulator steps, resets with noise, and leaves observation (and its size),
+// reward and termination to the task.
 
 #include <mujoco/mujoco.h>
 
@@ -18,16 +18,22 @@ namespace posa::env {
 // models/ directory of the source tree posa was built from.
 std::string model_dir();
 // Loads (once per path and process) and returns a compiled model; an Error
-// carrying MuJoCo's message if the file cannot be loaded.
+// carrying MuJoCo's message (on one line) if the file cannot be loaded.
 std::shared_ptr<const mjModel> load_model(const std::string& path);
+// The MJCF file task `task` loads: posa's `own_file` in model_dir() when
+// `xml_file` is empty; else `xml_file` where it exists (an absolute path, or
+// one relative to the working directory: returned absolute), else, for a
+// bare file name, that file in model_dir(). An Error naming the task and
+// the file when there is no such file.
+std::string resolve_model_file(const std::string& task, const std::string& xml_file,
+                               const std::string& own_file);
 
 struct MujocoTaskSpec {
   std::string id;
-  std::string model_file;  // file name inside model_dir()
+  std::string model_path;  // the MJCF file (resolve_model_file)
   int frame_skip = 1;
   double reset_noise = 0.0;
   bool gaussian_qvel_noise = false;  // qvel += c N(0,1) instead of U(-c, c)
-  Index obs_dim = 0;
   int horizon = 1000;
   // Whether the task reads contact or actuator forces (cfrc_ext, cacc),
   // which only mj_rnePostConstraint fills; it costs ~10% of a step.
@@ -42,12 +48,11 @@ class MujocoEnv : public Env {
   MujocoEnv& operator=(const MujocoEnv&) = delete;
 
   [[nodiscard]] std::string id() const override { return spec_.id; }
-  [[nodiscard]] Index obs_dim() const override { return spec_.obs_dim; }
   [[nodiscard]] Index act_dim() const override { return model_->nu; }
   [[nodiscard]] const VectorD& action_low() const override { return low_; }
   [[nodiscard]] const VectorD& action_high() const override { return high_; }
   [[nodiscard]] int horizon() const override { return spec_.horizon; }
-  [[nodiscard]] std::string model_xml() const override { return path_; }
+  [[nodiscard]] std::string model_xml() const override { return spec_.model_path; }
   void reset(std::uint64_t seed, std::span<double> obs) override;
   StepResult step(std::span<const double> action, std::span<double> obs) override;
   [[nodiscard]] int elapsed_steps() const override { return steps_; }
@@ -81,7 +86,6 @@ class MujocoEnv : public Env {
 
  private:
   MujocoTaskSpec spec_;
-  std::string path_;
   std::shared_ptr<const mjModel> model_;
   mjData* data_ = nullptr;
   VectorD low_, high_, ctrl_;
