@@ -133,3 +133,20 @@ TEST(CheckEnv, TheQuadraticTaskReachesItsHorizonAndTheHopperSaysWhyNot) {
 
 }  // namespace
 }  // namespace posa
+
+namespace posa {
+namespace {
+
+// Without termination the locomotion tasks reach their horizon, so the
+// truncation check runs instead of being skipped.
+TEST(CheckEnv, LocomotionWithoutTerminationTruncatesAtTheHorizon) {
+  for (const char* id : {"Hopper-v4", "Walker2d-v4"}) {
+    const env::CheckReport r =
+        env::check_env(env::env_factory(std::string(id) + ":terminate_when_unhealthy=false"));
+    EXPECT_TRUE(r.passed()) << describe(r);
+    EXPECT_EQ(r.checks[3].verdict, env::Verdict::kPass) << describe(r);
+  }
+}
+
+}  // namespace
+}  // namespace posa

@@ -80,5 +80,22 @@ TEST(CliPlugin, ARunReloadsItsPluginForEvalAndResume) {
   fs::remove_all(run);
 }
 
+// posa compare passes the plugin to every run, and a second compare
+// reuses the finished runs: their recorded (absolute) plugin path agrees
+// with the relative one given again.
+TEST(CliPlugin, CompareRunsAndReusesRunsOfAPluginsTask) {
+  const fs::path out = fresh_dir("plugin-compare");
+  const std::string compare = "cd '" + std::string(POSA_TEST_PLUGIN_DIR) + "' && '" +
+                              POSA_CLI_PATH + "' compare --env Broken-v0 --env-plugin " +
+                              kPluginFile + " --estimators ppo --seeds 1 --steps 2048 --out " +
+                              out.string();
+  auto r = run_shell(compare);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_TRUE(fs::exists(out / "summary.json"));
+  r = run_shell(compare);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  fs::remove_all(out);
+}
+
 }  // namespace
 }  // namespace posa

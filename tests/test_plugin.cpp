@@ -84,3 +84,32 @@ TEST(Plugin, ARunRecordsItsPluginsAndItsTaskIsMadeFromThem) {
 
 }  // namespace
 }  // namespace posa
+
+namespace posa {
+namespace {
+
+// A task option naming a file relative to the working directory is
+// recorded absolute, so that eval and resume find it from anywhere.
+TEST(TaskOptions, FileOptionsAreRecordedAbsolute) {
+  const auto previous = std::filesystem::current_path();
+  std::filesystem::current_path(POSA_TEST_DATA_DIR);
+  algo::RunSpec spec = testing::small_spec("Hopper-v4", "ppo", 1, 128);
+  spec.env_arg = {"xml_file=hopper_long_thigh.xml", "frame_skip=4"};
+  algo::Trainer trainer(spec);
+  std::filesystem::current_path(previous);
+  EXPECT_EQ(trainer.spec().env_arg,
+            (std::vector<std::string>{
+                "xml_file=" + (std::filesystem::path(POSA_TEST_DATA_DIR) / "hopper_long_thigh.xml")
+                                  .lexically_normal()
+                                  .string(),
+                "frame_skip=4"}));
+  EXPECT_EQ(algo::make_task(trainer.spec())->model_xml(),
+            trainer.spec().env_arg[0].substr(std::string("xml_file=").size()));
+  // Names that are not files, and absolute paths, stay as given.
+  EXPECT_EQ(
+      algo::absolute_file_options({"xml_file=/abs/model.xml", "target_file=missing.txt", "seed=3"}),
+      (std::vector<std::string>{"xml_file=/abs/model.xml", "target_file=missing.txt", "seed=3"}));
+}
+
+}  // namespace
+}  // namespace posa

@@ -449,7 +449,9 @@ void register_compare(CLI::App& app) {
   sub->add_option("--train-config", opt->train_config,
                   "A posa train --config file applied to every run");
   add_command(sub, [opt] {
+    // As the runs record them (algo/task.hpp).
     opt->env_plugins = algo::absolute_paths(opt->env_plugins);
+    opt->env_args = algo::absolute_file_options(opt->env_args);
     return run_compare(*opt);
   });
 }

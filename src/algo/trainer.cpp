@@ -24,6 +24,7 @@ dist::Communicator* or_single(dist::Communicator* comm) {
 RunSpec validated(RunSpec spec, const dist::Communicator& comm) {
   spec.ranks = comm.size();
   spec.env_plugin = absolute_paths(spec.env_plugin);
+  spec.env_arg = absolute_file_options(spec.env_arg);
   spec.validate();
   return spec;
 }

@@ -23,5 +23,9 @@ std::unique_ptr<env::Env> make_task(const RunSpec& spec);
 // Plugin paths made absolute, so that a recorded run loads the same files
 // from any working directory.
 std::vector<std::string> absolute_paths(const std::vector<std::string>& paths);
+// Task options (key=value) with the value of every key ending in "_file"
+// (xml_file) made absolute where it names a file relative to the working
+// directory, for the same reason.
+std::vector<std::string> absolute_file_options(const std::vector<std::string>& items);
 
 }  // namespace posa::algo
