@@ -15,6 +15,7 @@ option(POSA_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer
 option(POSA_BUILD_TESTS "Build the unit tests" ON)
 option(POSA_BUILD_BENCH "Build the Google Benchmark microbenchmarks" ON)
 option(POSA_WITH_MPI "Data-parallel training across processes with MPI (when MPI is found)" ON)
+option(POSA_WITH_PYTHON "The Python package (when Python 3 and pybind11 are found)" ON)
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 # Debian's mujocoConfig.cmake names an include directory that its package
@@ -81,6 +82,27 @@ file(RELATIVE_PATH POSA_MODEL_DIR_FROM_BIN ${CMAKE_INSTALL_FULL_BINDIR}
 
 add_subdirectory(src)
 add_subdirectory(apps/posa)
+
+# Python: Debian's interpreter, whose numpy and pybind11 come with it (an
+# interpreter of its own earlier on PATH would lack them). Not in the
+# sanitizer build: an instrumented module needs the sanitizer runtime
+# preloaded into the interpreter.
+set(POSA_HAVE_PYTHON OFF)
+if(POSA_WITH_PYTHON AND NOT POSA_SANITIZE)
+  if(NOT Python3_EXECUTABLE AND EXISTS /usr/bin/python3)
+    set(Python3_EXECUTABLE /usr/bin/python3)
+  endif()
+  find_package(Python3 COMPONENTS Interpreter Development.Module)
+  if(Python3_FOUND)
+    execute_process(COMMAND ${Python3_EXECUTABLE} -c "import pybind11; print(pybind11.get_cmake_dir())"
+                    OUTPUT_VARIABLE POSA_PYBIND11_DIR OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
+    find_package(pybind11 2.10 CONFIG HINTS ${POSA_PYBIND11_DIR})
+    if(pybind11_FOUND)
+      set(POSA_HAVE_PYTHON ON)
+    endif()
+  endif()
+endif()
+message(STATUS "posa: Python ${POSA_HAVE_PYTHON}")
 include(cmake/install.cmake)
 
 if(POSA_BUILD_TESTS)
@@ -94,6 +116,9 @@ if(POSA_BUILD_TESTS)
                                           ${PROJECT_BINARY_DIR})
     set_tests_properties(install.example PROPERTIES TIMEOUT 900)
   endif()
+endif()
+if(POSA_HAVE_PYTHON)
+  add_subdirectory(python)
 endif()
 if(POSA_BUILD_BENCH)
   find_package(benchmark REQUIRED)

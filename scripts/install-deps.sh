@@ -15,6 +15,8 @@ packages=(
   libbenchmark-dev   # microbenchmarks
   gnuplot-nox        # learning-curve plots (PNG terminal)
   libopenmpi-dev openmpi-bin # distributed training (mpirun)
+  python3-dev pybind11-dev python3-pybind11 python3-numpy # the Python package
+  python3-pytest python3-setuptools python3-wheel python3-pip python3-venv # its tests and pip install
 )
 
 missing=()

@@ -109,7 +109,8 @@ void RunDirectory::save(const io::Checkpoint& checkpoint) const {
   checkpoint.write(checkpoint_path());
 }
 
-std::unique_ptr<Trainer> resume_trainer(const fs::path& dir, dist::Communicator& comm) {
+std::unique_ptr<Trainer> resume_trainer(const fs::path& dir, dist::Communicator& comm,
+                                        env::EnvFactory make_env) {
   std::vector<std::uint8_t> bytes;
   const fs::path ck = dir / "checkpoint.posa";
   if (comm.rank() == 0) {
@@ -117,7 +118,8 @@ std::unique_ptr<Trainer> resume_trainer(const fs::path& dir, dist::Communicator&
     bytes = io::read_file(ck);
   }
   comm.broadcast_bytes(bytes);
-  return Trainer::from_checkpoint(io::Checkpoint::decode(bytes, ck.string()), &comm);
+  return Trainer::from_checkpoint(io::Checkpoint::decode(bytes, ck.string()), &comm,
+                                  std::move(make_env));
 }
 
 }  // namespace posa::algo

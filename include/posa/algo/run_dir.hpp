@@ -13,6 +13,7 @@
 #include "posa/algo/spec.hpp"
 #include "posa/algo/stats.hpp"
 #include "posa/dist/communicator.hpp"
+#include "posa/env/registry.hpp"
 #include "posa/io/progress_log.hpp"
 
 namespace posa::io {
@@ -55,7 +56,9 @@ class RunDirectory {
 };
 
 // The trainer of the run saved in `dir`: rank 0 reads its checkpoint and
-// broadcasts it (a collective; every rank passes the same dir).
-std::unique_ptr<Trainer> resume_trainer(const std::filesystem::path& dir, dist::Communicator& comm);
+// broadcasts it (a collective; every rank passes the same dir). With
+// `make_env`, the environments are made by it (as the run's were).
+std::unique_ptr<Trainer> resume_trainer(const std::filesystem::path& dir, dist::Communicator& comm,
+                                        env::EnvFactory make_env = nullptr);
 
 }  // namespace posa::algo

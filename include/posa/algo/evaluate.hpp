@@ -1,0 +1,25 @@
+#pragma once
+// Episodes of a saved policy on its task: what `posa eval` reports and
+// what the Python Policy.evaluate returns. Episode k starts from the k-th
+// seed of stream (seed, 0xE0); stochastic actions draw from (seed, 0xE1).
+
+#include <cstdint>
+#include <vector>
+
+#include "posa/algo/saved_policy.hpp"
+#include "posa/env/env.hpp"
+
+namespace posa::algo {
+
+struct Evaluation {
+  std::vector<double> returns;  // undiscounted, per episode
+  std::vector<int> lengths;
+  double mean = 0.0, std = 0.0, min = 0.0, max = 0.0;  // of the returns (std: population)
+};
+
+// Acts with the mean (deterministic) or a sample of the policy; the task
+// clips the actions to its bounds.
+Evaluation evaluate_policy(SavedPolicy& saved, env::Env& task, int episodes, bool deterministic,
+                           std::uint64_t seed);
+
+}  // namespace posa::algo

@@ -1,0 +1,49 @@
+"""Trained policies, read from a run directory without its trainer."""
+
+import json
+import os
+
+import numpy as np
+
+from . import _posa
+
+
+class Policy:
+    """The policy of a run's checkpoint.
+
+    ``act(obs, deterministic=True)`` takes one observation (obs_dim,) or a
+    batch (B, obs_dim) and returns actions of the same leading shape, with
+    the run's frozen observation normaliser applied and the actions clipped
+    to the task's bounds; stochastic actions draw from a generator seeded by
+    ``seed``. ``evaluate(episodes=10, deterministic=False, seed=12345)``
+    runs episodes exactly as ``posa eval`` does and returns its JSON as a
+    dict.
+    """
+
+    def __init__(self, run_dir, seed=0):
+        self.run_dir = os.fspath(run_dir)
+        self._policy = _posa.Policy(self.run_dir, seed)
+        self.config = json.loads(self._policy.config_json)
+        self.partition = self._policy.partition
+        self.iteration = self._policy.iteration
+        self.total_steps = self._policy.total_steps
+        self.obs_dim = self._policy.obs_dim
+        self.act_dim = self._policy.act_dim
+
+    def act(self, obs, deterministic=True):
+        return self._policy.act(np.asarray(obs), deterministic)
+
+    __call__ = act
+
+    def evaluate(self, episodes=10, deterministic=False, seed=12345):
+        result = self._policy.evaluate(episodes, deterministic, seed)
+        result["run"] = self.run_dir
+        return result
+
+    def __repr__(self):
+        return f"<posa.Policy {self.config['env']} {self.config['estimator']} of {self.run_dir}>"
+
+
+def load(run_dir, seed=0):
+    """The policy of ``run_dir/checkpoint.posa``."""
+    return Policy(run_dir, seed=seed)

@@ -1,0 +1,102 @@
+// _posa.Policy: the policy of a run directory's checkpoint, without its
+// trainer: batched actions (observation normaliser and clipping to the
+// task's bounds included) and evaluation episodes as `posa eval` runs them.
+
+#include <pybind11/stl.h>
+
+#include <filesystem>
+#include <nlohmann/json.hpp>
+
+#include "bindings.hpp"
+#include "posa/algo/evaluate.hpp"
+#include "posa/algo/saved_policy.hpp"
+#include "posa/algo/task.hpp"
+#include "posa/core/rng.hpp"
+
+namespace posa::python {
+namespace {
+
+class PyPolicy {
+ public:
+  PyPolicy(const std::string& run_dir, std::uint64_t seed)
+      : saved_(
+            with_value_errors([&] { return algo::read_policy(std::filesystem::path(run_dir)); })),
+        task_(with_value_errors([&] { return algo::make_task(saved_.spec); })),
+        noise_(seed, 0xA1) {}
+
+  // obs: (obs_dim,) or (B, obs_dim); actions of the same leading shape.
+  py::array_t<double> act(const py::handle& observations, bool deterministic) {
+    const auto o = real_array(observations, "observations");
+    const Index d = saved_.policy.obs_dim();
+    const bool single = o.ndim() == 1;
+    if ((single && o.shape(0) != d) || (!single && (o.ndim() != 2 || o.shape(1) != d)))
+      throw py::value_error("observations have shape " + shape_text(o) + ", expected (" +
+                            std::to_string(d) + ",) or (B, " + std::to_string(d) + ")");
+    require_finite(o.data(), o.size(), "observations");
+    const Index batch = single ? 1 : o.shape(0);
+    saved_.observe(Eigen::Map<const MatrixD>(o.data(), d, batch), obs_);
+    if (deterministic) {
+      action_ = saved_.policy.mean(obs_, ws_);
+    } else {
+      saved_.policy.sample(obs_, noise_, action_, xi_, ws_);
+    }
+    return clipped(single);
+  }
+
+  py::dict evaluate(int episodes, bool deterministic, std::uint64_t seed) {
+    const algo::Evaluation e = with_value_errors(
+        [&] { return algo::evaluate_policy(saved_, *task_, episodes, deterministic, seed); });
+    return py::dict(py::arg("env") = saved_.spec.env, py::arg("episodes") = episodes,
+                    py::arg("deterministic") = deterministic, py::arg("mean") = e.mean,
+                    py::arg("std") = e.std, py::arg("min") = e.min, py::arg("max") = e.max,
+                    py::arg("returns") = e.returns, py::arg("lengths") = e.lengths,
+                    py::arg("iteration") = saved_.iteration,
+                    py::arg("total_steps") = saved_.total_steps);
+  }
+
+  [[nodiscard]] std::string config_json() const {
+    nlohmann::json j = saved_.spec;
+    return j.dump();
+  }
+  [[nodiscard]] const algo::SavedPolicy& saved() const { return saved_; }
+
+ private:
+  py::array_t<double> clipped(bool single) const {
+    const Index m = action_.rows(), batch = action_.cols();
+    py::array_t<double> out = single ? py::array_t<double>(m) : py::array_t<double>({batch, m});
+    double* data = out.mutable_data();
+    const VectorD& lo = task_->action_low();
+    const VectorD& hi = task_->action_high();
+    for (Index b = 0; b < batch; ++b)
+      for (Index j = 0; j < m; ++j)
+        data[b * m + j] = std::clamp(static_cast<double>(action_(j, b)), lo[j], hi[j]);
+    return out;
+  }
+
+  algo::SavedPolicy saved_;
+  std::unique_ptr<env::Env> task_;
+  Rng noise_;
+  policy::GaussianPolicy::Workspace ws_;
+  Matrix obs_, action_, xi_;
+};
+
+}  // namespace
+
+void bind_policy(py::module_& m) {
+  py::class_<PyPolicy>(m, "Policy", "The policy of a run's checkpoint (see posa.load).")
+      .def(py::init<const std::string&, std::uint64_t>(), py::arg("run_dir"), py::arg("seed") = 0)
+      .def("act", &PyPolicy::act, py::arg("obs"), py::arg("deterministic") = true)
+      .def("evaluate", &PyPolicy::evaluate, py::arg("episodes") = 10,
+           py::arg("deterministic") = false, py::arg("seed") = 12345)
+      .def_property_readonly("config_json", &PyPolicy::config_json)
+      .def_property_readonly(
+          "partition", [](const PyPolicy& p) { return p.saved().policy.partition().blocks(); })
+      .def_property_readonly("iteration", [](const PyPolicy& p) { return p.saved().iteration; })
+      .def_property_readonly("total_steps", [](const PyPolicy& p) { return p.saved().total_steps; })
+      .def_property_readonly("obs_dim",
+                             [](const PyPolicy& p) { return p.saved().policy.obs_dim(); })
+      .def_property_readonly("act_dim",
+                             [](const PyPolicy& p) { return p.saved().policy.act_dim(); });
+}
+
+}  // namespace posa::python

@@ -1,0 +1,101 @@
+// _posa.train: posa train from Python, into the same run directory
+// (config.json, progress.csv, checkpoint.posa). The task is an id, or a
+// Python factory of environments with Gymnasium's methods (PythonEnv).
+// Ctrl-C stops the run at its next iteration, saved, and raises
+// KeyboardInterrupt.
+
+#include <pybind11/stl.h>
+
+#include <optional>
+
+#include "bindings.hpp"
+#include "posa/algo/loop.hpp"
+#include "posa/algo/run_dir.hpp"
+#include "posa/algo/trainer.hpp"
+#include "python_env.hpp"
+
+namespace posa::python {
+namespace {
+
+algo::RunSpec spec_from(const py::dict& settings) {
+  algo::RunSpec spec;
+  for (const auto& [key, value] : settings) {
+    const std::string name = py::str(key);
+    const algo::Setting* s = algo::find_setting(name);
+    if (s == nullptr)
+      throw py::value_error("unknown setting '" + name + "' (see posa train --help)");
+    if (s->repeatable && (py::isinstance<py::list>(value) || py::isinstance<py::tuple>(value))) {
+      for (const auto& item : value) with_value_errors([&] { s->set(spec, setting_text(item)); });
+    } else {
+      with_value_errors([&] { s->set(spec, setting_text(value)); });
+    }
+  }
+  return spec;
+}
+
+std::unique_ptr<algo::Trainer> make_trainer(const algo::RunSpec& spec, const std::string& resume,
+                                            const env::EnvFactory& factory) {
+  if (!resume.empty()) return algo::resume_trainer(resume, dist::single_process(), factory);
+  return factory ? std::make_unique<algo::Trainer>(spec, factory)
+                 : std::make_unique<algo::Trainer>(spec);
+}
+
+// Runs the loop with the GIL released; asks Python for Ctrl-C between
+// iterations. Returns whether it was interrupted.
+bool run(algo::Trainer& trainer, algo::RunDirectory& dir, const py::object& progress) {
+  bool interrupted = false;
+  algo::LoopHooks hooks;
+  hooks.stop = [&interrupted] {
+    const py::gil_scoped_acquire gil;
+    if (PyErr_CheckSignals() != 0) {
+      PyErr_Clear();
+      interrupted = true;
+    }
+    return interrupted;
+  };
+  if (!progress.is_none())
+    hooks.after_iteration = [&progress](const algo::IterationStats& s) {
+      const py::gil_scoped_acquire gil;
+      progress(s.iteration, s.total_steps, s.episode_return_mean);
+    };
+  const py::gil_scoped_release unlocked;
+  algo::run_loop(trainer, &dir, hooks);
+  return interrupted;
+}
+
+std::string train(const py::dict& settings, const py::object& make_env, const std::string& out,
+                  bool overwrite, const std::string& resume, const py::object& progress) {
+  const algo::RunSpec spec = spec_from(settings);
+  const env::EnvFactory factory = make_env.is_none() ? nullptr : python_env_factory(make_env);
+  std::unique_ptr<algo::Trainer> trainer;
+  {
+    const py::gil_scoped_release unlocked;  // the factory takes the GIL itself
+    trainer = with_value_errors([&] { return make_trainer(spec, resume, factory); });
+  }
+  const std::filesystem::path dir = !resume.empty() ? std::filesystem::path(resume)
+                                    : out.empty()   ? algo::default_run_dir(trainer->spec())
+                                                    : std::filesystem::path(out);
+  algo::RunDirectory run_dir = with_value_errors([&] {
+    return resume.empty() ? algo::RunDirectory::create(dir, overwrite)
+                          : algo::RunDirectory::open(dir);
+  });
+  run_dir.start(trainer->spec(), resume.empty() ? -1 : trainer->iteration());
+  if (run(*trainer, run_dir, progress)) {
+    PyErr_SetString(PyExc_KeyboardInterrupt,
+                    ("interrupted: saved iteration " + std::to_string(trainer->iteration()) +
+                     " to " + dir.string() + "; continue with posa.train(resume=...)")
+                        .c_str());
+    throw py::error_already_set();
+  }
+  return dir.string();
+}
+
+}  // namespace
+
+void bind_train(py::module_& m) {
+  m.def("train", &train, py::arg("settings"), py::arg("make_env") = py::none(), py::arg("out") = "",
+        py::arg("overwrite") = false, py::arg("resume") = "", py::arg("progress") = py::none(),
+        "Trains a run (see posa.train); returns its directory.");
+}
+
+}  // namespace posa::python

@@ -1,0 +1,61 @@
+#include "posa/algo/evaluate.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include "posa/core/error.hpp"
+
+namespace posa::algo {
+namespace {
+
+void summarize(Evaluation& e) {
+  const auto n = static_cast<double>(e.returns.size());
+  e.min = *std::min_element(e.returns.begin(), e.returns.end());
+  e.max = *std::max_element(e.returns.begin(), e.returns.end());
+  e.mean = 0.0;
+  for (double r : e.returns) e.mean += r / n;
+  double sq = 0.0;
+  for (double r : e.returns) sq += (r - e.mean) * (r - e.mean) / n;
+  e.std = std::sqrt(sq);
+}
+
+}  // namespace
+
+Evaluation evaluate_policy(SavedPolicy& saved, env::Env& task, int episodes, bool deterministic,
+                           std::uint64_t seed) {
+  POSA_REQUIRE(episodes >= 1, "episodes must be at least 1, got " + std::to_string(episodes));
+  POSA_REQUIRE(task.obs_dim() == saved.policy.obs_dim() && task.act_dim() == saved.policy.act_dim(),
+               "the task " + task.id() + " does not fit the policy's sizes");
+  const policy::GaussianPolicy& pi = saved.policy;
+  policy::GaussianPolicy::Workspace ws;
+  MatrixD obs(task.obs_dim(), 1);
+  Matrix obs_f, action, xi;
+  std::vector<double> act(static_cast<size_t>(task.act_dim()));
+  Rng seeds(seed, 0xE0), noise(seed, 0xE1);
+  Evaluation e;
+  const std::span<double> obs_span(obs.data(), static_cast<size_t>(obs.size()));
+  for (int ep = 0; ep < episodes; ++ep) {
+    task.reset(seeds.next_u64(), obs_span);
+    double ret = 0.0;
+    int len = 0;
+    for (;;) {
+      saved.observe(obs, obs_f);
+      if (deterministic) {
+        action = pi.mean(obs_f, ws);
+      } else {
+        pi.sample(obs_f, noise, action, xi, ws);
+      }
+      for (size_t j = 0; j < act.size(); ++j) act[j] = action(static_cast<Index>(j), 0);
+      const env::StepResult r = task.step(act, obs_span);
+      ret += r.reward;
+      ++len;
+      if (r.terminated || r.truncated) break;
+    }
+    e.returns.push_back(ret);
+    e.lengths.push_back(len);
+  }
+  summarize(e);
+  return e;
+}
+
+}  // namespace posa::algo
