@@ -10,10 +10,12 @@
 #include <pybind11/eigen.h>
 #include <pybind11/stl.h>
 
+#include <chrono>
 #include <limits>
 #include <optional>
 
 #include "bindings.hpp"
+#include "posa/core/rng.hpp"
 
 namespace posa::python {
 namespace {
@@ -103,9 +105,34 @@ class PyVecEnv {
   Matrix actions_;
 };
 
+// Seconds for `steps` steps of a C++ VecEnv with uniform random actions
+// drawn in C++: the reference rate of the stepping benchmark
+// (python/bench/stepping.py).
+double time_vec_env(const std::string& id, int num_envs, int threads, int steps,
+                    std::uint64_t seed) {
+  env::VecEnv v(with_value_errors([&] { return env::env_factory(id); }), num_envs, threads, seed);
+  v.reset();
+  Rng rng(seed, 0xBE);
+  const VectorD& lo = v.env(0).action_low();
+  const VectorD& hi = v.env(0).action_high();
+  Matrix actions(v.act_dim(), num_envs);
+  const py::gil_scoped_release unlocked;
+  const auto start = std::chrono::steady_clock::now();
+  for (int t = 0; t < steps; ++t) {
+    for (Index j = 0; j < actions.cols(); ++j)
+      for (Index i = 0; i < actions.rows(); ++i)
+        actions(i, j) = static_cast<Scalar>(rng.uniform(lo[i], hi[i]));
+    v.step(actions);
+  }
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+}
+
 }  // namespace
 
 void bind_vec_env(py::module_& m) {
+  m.def("time_vec_env", &time_vec_env, py::arg("id"), py::arg("num_envs"), py::arg("threads"),
+        py::arg("steps"), py::arg("seed") = 0,
+        "Seconds for `steps` C++ VecEnv steps with random actions drawn in C++.");
   py::class_<PyVecEnv>(m, "VecEnv", "posa's C++ VecEnv (see posa.make_vec).")
       .def(py::init<const std::string&, const py::dict&, int, std::uint64_t, int>(), py::arg("id"),
            py::arg("options"), py::arg("num_envs"), py::arg("seed"), py::arg("threads"))
