@@ -1,7 +1,8 @@
 """pip install --no-build-isolation .: the posa Python package.
 
 The _posa extension is built by posa's CMake build (target _posa) with
-this interpreter, and the models go inside the package. POSA_BUILD_DIR
+this interpreter; the models and the posa executable go inside the
+package. POSA_BUILD_DIR
 reuses an existing build directory; POSA_NATIVE=ON optimises for this
 machine's CPU (the default builds portable code).
 """
@@ -37,8 +38,8 @@ class CMakeBuild(build_ext):
                 f"-DPython3_EXECUTABLE={sys.executable}", "-DPOSA_BUILD_TESTS=OFF",
                 "-DPOSA_BUILD_BENCH=OFF", "-DPOSA_WITH_MPI=OFF",
                 f"-DPOSA_NATIVE={os.environ.get('POSA_NATIVE', 'OFF')}"])
-        subprocess.check_call(["cmake", "--build", build_dir, "--target", "_posa", "-j",
-                               str(os.cpu_count() or 2)])
+        subprocess.check_call(["cmake", "--build", build_dir, "--target", "_posa", "posa_cli",
+                               "-j", str(os.cpu_count() or 2)])
         package = os.path.join(build_dir, "python", "posa")
         target = self.get_ext_fullpath(ext.name)
         os.makedirs(os.path.dirname(target), exist_ok=True)
@@ -46,9 +47,14 @@ class CMakeBuild(build_ext):
         if len(built) != 1:
             raise RuntimeError(f"expected one _posa module in {package}, found {built}")
         shutil.copy(os.path.join(package, built[0]), target)
-        models = os.path.join(os.path.dirname(target), "models")
+        # The models, and the posa executable (posa.variance, posa.compare)
+        # placed so that it finds them: bin/ and share/posa/models.
+        here = os.path.dirname(target)
+        models = os.path.join(here, "share", "posa", "models")
         shutil.rmtree(models, ignore_errors=True)
         shutil.copytree(os.path.join(ROOT, "models"), models)
+        os.makedirs(os.path.join(here, "bin"), exist_ok=True)
+        shutil.copy(os.path.join(build_dir, "bin", "posa"), os.path.join(here, "bin", "posa"))
 
 
 setup(

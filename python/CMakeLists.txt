@@ -14,13 +14,18 @@ set(POSA_PYTHON_PACKAGE_DIR ${PROJECT_BINARY_DIR}/python/posa)
 set_target_properties(_posa PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${POSA_PYTHON_PACKAGE_DIR})
 file(GLOB POSA_PYTHON_MODULES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/posa/*.py)
 # The package carries posa's models (posa/__init__.py points
-# POSA_MODEL_DIR at them unless it is set).
+# POSA_MODEL_DIR at them unless it is set) and the posa executable (for
+# posa.variance and posa.compare; a link to the build's here).
 add_custom_target(posa_python_modules ALL
   COMMAND ${CMAKE_COMMAND} -E make_directory ${POSA_PYTHON_PACKAGE_DIR}
   COMMAND ${CMAKE_COMMAND} -E copy_if_different ${POSA_PYTHON_MODULES} ${POSA_PYTHON_PACKAGE_DIR}
-  COMMAND ${CMAKE_COMMAND} -E copy_directory ${PROJECT_SOURCE_DIR}/models ${POSA_PYTHON_PACKAGE_DIR}/models
+  COMMAND ${CMAKE_COMMAND} -E copy_directory ${PROJECT_SOURCE_DIR}/models
+          ${POSA_PYTHON_PACKAGE_DIR}/share/posa/models
+  COMMAND ${CMAKE_COMMAND} -E make_directory ${POSA_PYTHON_PACKAGE_DIR}/bin
+  COMMAND ${CMAKE_COMMAND} -E create_symlink $<TARGET_FILE:posa_cli> ${POSA_PYTHON_PACKAGE_DIR}/bin/posa
   DEPENDS ${POSA_PYTHON_MODULES}
   COMMENT "Assembling the posa Python package")
+add_dependencies(posa_python_modules posa_cli)
 add_dependencies(_posa posa_python_modules)
 
 if(POSA_BUILD_TESTS)

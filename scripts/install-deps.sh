@@ -17,6 +17,7 @@ packages=(
   libopenmpi-dev openmpi-bin # distributed training (mpirun)
   python3-dev pybind11-dev python3-pybind11 python3-numpy # the Python package
   python3-pytest python3-setuptools python3-wheel python3-pip python3-venv # its tests and pip install
+  python3-torch      # the PyTorch example (examples/python/torch_vpg.py)
 )
 
 missing=()

@@ -1,4 +1,3 @@
-import os
 import subprocess
 
 import pytest
@@ -6,8 +5,10 @@ import pytest
 
 @pytest.fixture(scope="session")
 def posa_cli():
-    """The posa executable of this build (ctest sets POSA_CLI)."""
-    path = os.environ.get("POSA_CLI", "posa")
+    """The posa executable beside the package (a link to the build's)."""
+    from posa.cli import cli_path
+
+    path = cli_path()
 
     def run(*args):
         return subprocess.run([path, *map(str, args)], capture_output=True, text=True)
