@@ -83,6 +83,8 @@ class PyPolicy {
 }  // namespace
 
 void bind_policy(py::module_& m) {
+  m.def("evaluation_seeds", &algo::evaluation_seeds, py::arg("seed"), py::arg("episodes"),
+        "The reset seeds of posa eval's episodes for --seed.");
   py::class_<PyPolicy>(m, "Policy", "The policy of a run's checkpoint (see posa.load).")
       .def(py::init<const std::string&, std::uint64_t>(), py::arg("run_dir"), py::arg("seed") = 0)
       .def("act", &PyPolicy::act, py::arg("obs"), py::arg("deterministic") = true)

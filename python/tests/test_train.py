@@ -137,3 +137,24 @@ def test_ctrl_c_saves_and_raises_keyboard_interrupt(tmp_path):
     run = posa.Run(out)
     saved = posa.load(out).iteration
     assert saved >= 2 and saved == len(run.progress["iteration"])
+
+
+def test_act_takes_the_actions_posa_eval_takes(tmp_path, posa_cli):
+    """Episodes replayed in Python with posa.make and Policy.act, from the
+    reset seeds posa eval uses, earn exactly the returns posa eval reports."""
+    from posa import _posa
+
+    run = posa.train("Hopper-v4", steps=1024, out=tmp_path / "hopper", **SMALL)
+    cli = posa_cli("eval", "--run", tmp_path / "hopper", "--episodes", 3, "--deterministic",
+                   "--seed", 5, "--json")
+    assert cli.returncode == 0, cli.stderr
+    expected = json.loads(cli.stdout)["returns"]
+    policy, env = run.load(), posa.make("Hopper-v4")
+    for seed, want in zip(_posa.evaluation_seeds(5, 3), expected):
+        obs, _ = env.reset(seed=seed)
+        total, done = 0.0, False
+        while not done:
+            obs, reward, terminated, truncated, _ = env.step(policy.act(obs))
+            total += reward
+            done = terminated or truncated
+        assert total == want

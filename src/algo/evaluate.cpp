@@ -19,7 +19,16 @@ void summarize(Evaluation& e) {
   e.std = std::sqrt(sq);
 }
 
+constexpr std::uint64_t kSeedStream = 0xE0, kNoiseStream = 0xE1;
+
 }  // namespace
+
+std::vector<std::uint64_t> evaluation_seeds(std::uint64_t seed, int episodes) {
+  Rng seeds(seed, kSeedStream);
+  std::vector<std::uint64_t> out;
+  for (int i = 0; i < episodes; ++i) out.push_back(seeds.next_u64());
+  return out;
+}
 
 Evaluation evaluate_policy(SavedPolicy& saved, env::Env& task, int episodes, bool deterministic,
                            std::uint64_t seed) {
@@ -31,11 +40,12 @@ Evaluation evaluate_policy(SavedPolicy& saved, env::Env& task, int episodes, boo
   MatrixD obs(task.obs_dim(), 1);
   Matrix obs_f, action, xi;
   std::vector<double> act(static_cast<size_t>(task.act_dim()));
-  Rng seeds(seed, 0xE0), noise(seed, 0xE1);
+  const std::vector<std::uint64_t> seeds = evaluation_seeds(seed, episodes);
+  Rng noise(seed, kNoiseStream);
   Evaluation e;
   const std::span<double> obs_span(obs.data(), static_cast<size_t>(obs.size()));
   for (int ep = 0; ep < episodes; ++ep) {
-    task.reset(seeds.next_u64(), obs_span);
+    task.reset(seeds[static_cast<size_t>(ep)], obs_span);
     double ret = 0.0;
     int len = 0;
     for (;;) {

@@ -17,6 +17,9 @@ struct Evaluation {
   double mean = 0.0, std = 0.0, min = 0.0, max = 0.0;  // of the returns (std: population)
 };
 
+// The reset seeds of episodes 0..n-1 of evaluate_policy(..., seed).
+std::vector<std::uint64_t> evaluation_seeds(std::uint64_t seed, int episodes);
+
 // Acts with the mean (deterministic) or a sample of the policy; the task
 // clips the actions to its bounds.
 Evaluation evaluate_policy(SavedPolicy& saved, env::Env& task, int episodes, bool deterministic,
