@@ -52,6 +52,7 @@ struct CompareOptions {
   int jobs = 0;     // 0: one per core
   int threads = 1;  // per run
   std::string train_config;
+  std::string metric = "episode_return_mean";  // of curves.png
 };
 
 // One arm of the comparison: a preset and optional posa train settings,
@@ -256,6 +257,28 @@ pid_t launch(const std::vector<std::string>& args, const fs::path& log) {
   return pid;
 }
 
+// Where every run of the arm evaluated during training (eval.csv): the
+// last evaluation's mean and the best one, over the seeds.
+void add_eval_figures(const std::vector<Pair>& pairs, const std::string& name,
+                      nlohmann::ordered_json& out) {
+  std::vector<double> last, best;
+  for (const auto& p : pairs) {
+    if (p.arm.label != name) continue;
+    if (!fs::exists(p.dir / "eval.csv")) return;
+    const auto& means = analysis::read_progress(p.dir, "eval.csv").column("eval_return_mean");
+    if (means.empty()) return;
+    last.push_back(means.back());
+    best.push_back(*std::max_element(means.begin(), means.end()));
+  }
+  const analysis::MeanInterval l = analysis::mean_ci95(last), b = analysis::mean_ci95(best);
+  out["eval_last_mean"] = l.mean;
+  out["eval_last_ci95"] = {l.lo, l.hi};
+  out["eval_best_mean"] = b.mean;
+  out["eval_best_ci95"] = {b.lo, b.hi};
+  out["eval_last_per_seed"] = last;
+  out["eval_best_per_seed"] = best;
+}
+
 nlohmann::ordered_json summarize(const CompareOptions& opt, const std::vector<Pair>& pairs,
                                  std::vector<std::string>& table) {
   nlohmann::ordered_json estimators = nlohmann::ordered_json::array();
@@ -285,6 +308,7 @@ nlohmann::ordered_json summarize(const CompareOptions& opt, const std::vector<Pa
                           {"auc_ci95", {a.lo, a.hi}},
                           {"final_per_seed", finals},
                           {"auc_per_seed", aucs}});
+    add_eval_figures(pairs, name, estimators.back());
     char fbuf[64], abuf[64];
     std::snprintf(fbuf, sizeof fbuf, "%.1f [%.1f, %.1f]", f.mean, f.lo, f.hi);
     std::snprintf(abuf, sizeof abuf, "%.1f [%.1f, %.1f]", a.mean, a.lo, a.hi);
@@ -412,7 +436,7 @@ int run_compare(const CompareOptions& opt) {
     runs.push_back(p.dir);
     labels.push_back(p.arm.label);
   }
-  plot_runs(runs, out / "curves.png", "episode_return_mean", opt.env, labels);
+  plot_runs(runs, out / "curves.png", opt.metric, opt.env, labels);
   std::printf("wrote %s and %s\n", (out / "summary.json").c_str(), (out / "curves.png").c_str());
   return 0;
 }
@@ -445,6 +469,10 @@ void register_compare(CLI::App& app) {
       ->check(CLI::NonNegativeNumber);
   sub->add_option("--threads", opt->threads, "Threads per run")
       ->check(CLI::Range(1, 256))
+      ->capture_default_str();
+  sub->add_option("--metric", opt->metric,
+                  "column of curves.png: a progress.csv one, or eval_return_mean (runs with "
+                  "--train-config eval_every)")
       ->capture_default_str();
   sub->add_option("--train-config", opt->train_config,
                   "A posa train --config file applied to every run");

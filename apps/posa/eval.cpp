@@ -22,11 +22,21 @@ struct EvalOptions {
   int episodes = 10;
   bool deterministic = false;
   bool json = false;
+  bool best = false;
   std::uint64_t seed = 12345;
 };
 
+// The run's last checkpoint, or with --best its best evaluated one.
+algo::SavedPolicy read_saved(const EvalOptions& opt) {
+  const std::filesystem::path dir(opt.run);
+  if (!opt.best) return algo::read_policy(dir);
+  POSA_REQUIRE(std::filesystem::exists(dir / "best.posa"),
+               opt.run + ": no best.posa there (train with --eval-every to keep one)");
+  return algo::read_policy(io::Checkpoint::read(dir / "best.posa"));
+}
+
 int run_eval(const EvalOptions& opt) {
-  algo::SavedPolicy saved = algo::read_policy(std::filesystem::path(opt.run));
+  algo::SavedPolicy saved = read_saved(opt);
   const algo::RunSpec& cfg = saved.spec;
   auto task = algo::make_task(cfg);
   const algo::Evaluation e =
@@ -64,6 +74,7 @@ void register_eval(CLI::App& app) {
       ->capture_default_str();
   sub->add_flag("--deterministic", opt->deterministic, "Act with the policy mean");
   sub->add_flag("--json", opt->json, "Print JSON");
+  sub->add_flag("--best", opt->best, "The best evaluated policy (best.posa) instead of the last");
   sub->add_option("--seed", opt->seed, "Seed of the evaluation episodes")->capture_default_str();
   add_command(sub, [opt] { return run_eval(*opt); });
 }

@@ -120,7 +120,7 @@ void plot_runs(const std::vector<fs::path>& runs, const fs::path& png, const std
     const fs::path& r = runs[i];
     const std::string label = labels.empty() ? run_label(r) : labels[i];
     if (!groups.count(label)) order.push_back(label);
-    auto p = analysis::read_progress(r);
+    auto p = analysis::read_progress(r, analysis::table_of(metric));
     (void)p.column(metric);  // an unknown column is an Error naming the columns
     if (p.rows() > 0) groups[label].push_back(std::move(p));
   }
@@ -212,7 +212,9 @@ void register_plot(CLI::App& app) {
   sub->add_option("dirs", opt->dirs, "Run directories, or directories of runs (posa compare's)")
       ->required();
   sub->add_option("-o,--output", opt->out, "PNG file to write")->required();
-  sub->add_option("--metric", opt->metric, "progress.csv column to plot")->capture_default_str();
+  sub->add_option("--metric", opt->metric,
+                  "progress.csv column to plot, or an eval.csv one (eval_return_mean)")
+      ->capture_default_str();
   sub->add_option("--title", opt->title, "Plot title (default: the directories)");
   add_command(sub, [opt] {
     std::vector<fs::path> dirs(opt->dirs.begin(), opt->dirs.end());

@@ -11,7 +11,9 @@
 #include "commands.hpp"
 #include "posa/algo/loop.hpp"
 #include "posa/algo/run_dir.hpp"
+#include "posa/algo/task.hpp"
 #include "posa/algo/trainer.hpp"
+#include "posa/algo/training_eval.hpp"
 #include "posa/core/error.hpp"
 #include "posa/dist/communicator.hpp"
 #include "settings_cli.hpp"
@@ -96,11 +98,32 @@ int run_train(TrainOptions& opt) {
   const bool quiet = opt.quiet || !writer;
   if (!quiet) print_start(cfg, dir);
   ProgressLine line{cfg, isatty(STDERR_FILENO) != 0 && !quiet};
+  std::optional<algo::TrainingEvaluator> evaluator;
+  if (cfg.eval_every > 0)
+    evaluator.emplace(cfg, algo::task_factory(cfg), run ? &*run : nullptr,
+                      resuming ? trainer->iteration() : -1);
   const algo::StopOnSignals signals;
   algo::LoopHooks hooks;
-  hooks.stop = [] { return algo::StopOnSignals::requested(); };
-  if (!quiet) hooks.after_iteration = [&line](const algo::IterationStats& s) { line(s); };
+  hooks.stop = [&evaluator] {
+    return algo::StopOnSignals::requested() || (evaluator && evaluator->reached_target());
+  };
+  hooks.after_iteration = [&](const algo::IterationStats& s) {
+    if (!quiet) line(s);
+    if (!evaluator) return;
+    const auto e = evaluator->after_iteration(*trainer);
+    if (e && !quiet)
+      std::fprintf(stderr,
+                   "%seval at %ld steps: mean %.1f, std %.1f over %d episodes (best %.1f)\n",
+                   line.tty ? "\n" : "", s.total_steps, e->mean, e->std, cfg.eval_episodes,
+                   evaluator->best_mean());
+  };
   const algo::LoopEnd end = algo::run_loop(*trainer, run ? &*run : nullptr, hooks);
+  if (end == algo::LoopEnd::kStopped && evaluator && evaluator->reached_target()) {
+    if (!quiet)
+      std::fprintf(stderr, "reached the return target %g at %ld steps: stopped, saved to %s\n",
+                   *cfg.stop_at_return, trainer->total_steps(), dir.c_str());
+    return 0;
+  }
   if (end == algo::LoopEnd::kStopped) {  // interrupted, on this rank or another
     if (line.tty) std::fprintf(stderr, "\n");
     if (writer) {

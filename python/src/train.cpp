@@ -11,7 +11,9 @@
 #include "bindings.hpp"
 #include "posa/algo/loop.hpp"
 #include "posa/algo/run_dir.hpp"
+#include "posa/algo/task.hpp"
 #include "posa/algo/trainer.hpp"
+#include "posa/algo/training_eval.hpp"
 #include "python_env.hpp"
 
 namespace posa::python {
@@ -42,22 +44,24 @@ std::unique_ptr<algo::Trainer> make_trainer(const algo::RunSpec& spec, const std
 
 // Runs the loop with the GIL released; asks Python for Ctrl-C between
 // iterations. Returns whether it was interrupted.
-bool run(algo::Trainer& trainer, algo::RunDirectory& dir, const py::object& progress) {
+bool run(algo::Trainer& trainer, algo::RunDirectory& dir, const py::object& progress,
+         algo::TrainingEvaluator* evaluator) {
   bool interrupted = false;
   algo::LoopHooks hooks;
-  hooks.stop = [&interrupted] {
+  hooks.stop = [&interrupted, evaluator] {
     const py::gil_scoped_acquire gil;
     if (PyErr_CheckSignals() != 0) {
       PyErr_Clear();
       interrupted = true;
     }
-    return interrupted;
+    return interrupted || (evaluator != nullptr && evaluator->reached_target());
   };
-  if (!progress.is_none())
-    hooks.after_iteration = [&progress](const algo::IterationStats& s) {
-      const py::gil_scoped_acquire gil;
-      progress(s.iteration, s.total_steps, s.episode_return_mean);
-    };
+  hooks.after_iteration = [&](const algo::IterationStats& s) {
+    if (evaluator != nullptr) evaluator->after_iteration(trainer);
+    if (progress.is_none()) return;
+    const py::gil_scoped_acquire gil;
+    progress(s.iteration, s.total_steps, s.episode_return_mean);
+  };
   const py::gil_scoped_release unlocked;
   algo::run_loop(trainer, &dir, hooks);
   return interrupted;
@@ -79,8 +83,15 @@ std::string train(const py::dict& settings, const py::object& make_env, const st
     return resume.empty() ? algo::RunDirectory::create(dir, overwrite)
                           : algo::RunDirectory::open(dir);
   });
-  run_dir.start(trainer->spec(), resume.empty() ? -1 : trainer->iteration());
-  if (run(*trainer, run_dir, progress)) {
+  const long resume_after = resume.empty() ? -1 : trainer->iteration();
+  run_dir.start(trainer->spec(), resume_after);
+  std::optional<algo::TrainingEvaluator> evaluator;
+  if (trainer->spec().eval_every > 0) {
+    const py::gil_scoped_release unlocked;  // a Python factory takes the GIL itself
+    evaluator.emplace(trainer->spec(), factory ? factory : algo::task_factory(trainer->spec()),
+                      &run_dir, resume_after);
+  }
+  if (run(*trainer, run_dir, progress, evaluator ? &*evaluator : nullptr)) {
     PyErr_SetString(PyExc_KeyboardInterrupt,
                     ("interrupted: saved iteration " + std::to_string(trainer->iteration()) +
                      " to " + dir.string() + "; continue with posa.train(resume=...)")

@@ -8,6 +8,10 @@
 namespace posa::algo {
 namespace {
 
+constexpr std::uint64_t kSeedStream = 0xE0, kNoiseStream = 0xE1;
+
+}  // namespace
+
 void summarize(Evaluation& e) {
   const auto n = static_cast<double>(e.returns.size());
   e.min = *std::min_element(e.returns.begin(), e.returns.end());
@@ -19,10 +23,6 @@ void summarize(Evaluation& e) {
   e.std = std::sqrt(sq);
 }
 
-constexpr std::uint64_t kSeedStream = 0xE0, kNoiseStream = 0xE1;
-
-}  // namespace
-
 std::vector<std::uint64_t> evaluation_seeds(std::uint64_t seed, int episodes) {
   Rng seeds(seed, kSeedStream);
   std::vector<std::uint64_t> out;
@@ -30,39 +30,42 @@ std::vector<std::uint64_t> evaluation_seeds(std::uint64_t seed, int episodes) {
   return out;
 }
 
-Evaluation evaluate_policy(SavedPolicy& saved, env::Env& task, int episodes, bool deterministic,
-                           std::uint64_t seed) {
-  POSA_REQUIRE(episodes >= 1, "episodes must be at least 1, got " + std::to_string(episodes));
-  POSA_REQUIRE(task.obs_dim() == saved.policy.obs_dim() && task.act_dim() == saved.policy.act_dim(),
-               "the task " + task.id() + " does not fit the policy's sizes");
+Episode run_episode(SavedPolicy& saved, env::Env& task, std::uint64_t reset_seed,
+                    bool deterministic, Rng& noise) {
   const policy::GaussianPolicy& pi = saved.policy;
   policy::GaussianPolicy::Workspace ws;
   MatrixD obs(task.obs_dim(), 1);
   Matrix obs_f, action, xi;
   std::vector<double> act(static_cast<size_t>(task.act_dim()));
-  const std::vector<std::uint64_t> seeds = evaluation_seeds(seed, episodes);
+  const std::span<double> obs_span(obs.data(), static_cast<size_t>(obs.size()));
+  task.reset(reset_seed, obs_span);
+  Episode e;
+  for (;;) {
+    saved.observe(obs, obs_f);
+    if (deterministic) {
+      action = pi.mean(obs_f, ws);
+    } else {
+      pi.sample(obs_f, noise, action, xi, ws);
+    }
+    for (size_t j = 0; j < act.size(); ++j) act[j] = action(static_cast<Index>(j), 0);
+    const env::StepResult r = task.step(act, obs_span);
+    e.episode_return += r.reward;
+    ++e.length;
+    if (r.terminated || r.truncated) return e;
+  }
+}
+
+Evaluation evaluate_policy(SavedPolicy& saved, env::Env& task, int episodes, bool deterministic,
+                           std::uint64_t seed) {
+  POSA_REQUIRE(episodes >= 1, "episodes must be at least 1, got " + std::to_string(episodes));
+  POSA_REQUIRE(task.obs_dim() == saved.policy.obs_dim() && task.act_dim() == saved.policy.act_dim(),
+               "the task " + task.id() + " does not fit the policy's sizes");
   Rng noise(seed, kNoiseStream);
   Evaluation e;
-  const std::span<double> obs_span(obs.data(), static_cast<size_t>(obs.size()));
-  for (int ep = 0; ep < episodes; ++ep) {
-    task.reset(seeds[static_cast<size_t>(ep)], obs_span);
-    double ret = 0.0;
-    int len = 0;
-    for (;;) {
-      saved.observe(obs, obs_f);
-      if (deterministic) {
-        action = pi.mean(obs_f, ws);
-      } else {
-        pi.sample(obs_f, noise, action, xi, ws);
-      }
-      for (size_t j = 0; j < act.size(); ++j) act[j] = action(static_cast<Index>(j), 0);
-      const env::StepResult r = task.step(act, obs_span);
-      ret += r.reward;
-      ++len;
-      if (r.terminated || r.truncated) break;
-    }
-    e.returns.push_back(ret);
-    e.lengths.push_back(len);
+  for (const std::uint64_t reset_seed : evaluation_seeds(seed, episodes)) {
+    const Episode ep = run_episode(saved, task, reset_seed, deterministic, noise);
+    e.returns.push_back(ep.episode_return);
+    e.lengths.push_back(ep.length);
   }
   summarize(e);
   return e;

@@ -360,6 +360,10 @@ long RunSpec::num_iterations() const {
 void RunSpec::validate() const {
   for (const auto& s : settings()) s.check(*this);
   POSA_REQUIRE(ranks >= 1, "the number of ranks must be at least 1");
+  POSA_REQUIRE(!stop_at_return || eval_every > 0,
+               "stop_at_return needs evaluations: set eval_every");
+  POSA_REQUIRE(eval_every == 0 || ranks == 1,
+               "evaluation during training (eval_every) runs in one process only");
   const std::string envs_text = ranks == 1 ? "envs (" + std::to_string(envs) + ")"
                                            : "envs times the ranks (" + std::to_string(envs) +
                                                  " x " + std::to_string(ranks) + ")";

@@ -61,9 +61,13 @@ double to_number(const std::string& field) {
 
 }  // namespace
 
-Progress read_progress(const fs::path& run_dir) {
+std::string table_of(const std::string& column) {
+  return column.rfind("eval_", 0) == 0 ? "eval.csv" : "progress.csv";
+}
+
+Progress read_progress(const fs::path& run_dir, const std::string& file) {
   Progress p;
-  p.path = run_dir / "progress.csv";
+  p.path = run_dir / file;
   std::ifstream in(p.path);
   POSA_REQUIRE(in.good(), p.path.string() + ": cannot open (is " + run_dir.string() + " a run?)");
   std::string line;

@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "posa/algo/saved_policy.hpp"
+#include "posa/core/rng.hpp"
 #include "posa/env/env.hpp"
 
 namespace posa::algo {
@@ -16,6 +17,17 @@ struct Evaluation {
   std::vector<int> lengths;
   double mean = 0.0, std = 0.0, min = 0.0, max = 0.0;  // of the returns (std: population)
 };
+
+// One episode from reset(reset_seed): its undiscounted return and length.
+// Stochastic actions draw from `noise`.
+struct Episode {
+  double episode_return = 0.0;
+  int length = 0;
+};
+Episode run_episode(SavedPolicy& saved, env::Env& task, std::uint64_t reset_seed,
+                    bool deterministic, Rng& noise);
+// Mean, std (population), min and max of `e.returns`.
+void summarize(Evaluation& e);
 
 // The reset seeds of episodes 0..n-1 of evaluate_policy(..., seed).
 std::vector<std::uint64_t> evaluation_seeds(std::uint64_t seed, int episodes);

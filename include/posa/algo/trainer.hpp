@@ -80,6 +80,9 @@ class Trainer {
   // The current normalised observations of this rank's environments.
   [[nodiscard]] const Matrix& current_obs() const { return state_.obs; }
   [[nodiscard]] dist::Communicator& communicator() const { return *comm_; }
+  // The thread pool the environments step on, lent to work between
+  // iterations (evaluation during training).
+  ThreadPool& pool() { return envs_.pool(); }
   // The partition learner (null unless the partition is learned).
   [[nodiscard]] const partition::PartitionLearner* partition_learner() const {
     return state_.learner ? &*state_.learner : nullptr;

@@ -26,8 +26,13 @@ struct Progress {
   std::filesystem::path path;
 };
 
-// Reads DIR/progress.csv (an Error when missing, empty or ragged).
-Progress read_progress(const std::filesystem::path& run_dir);
+// Reads DIR/progress.csv, or another table of the run such as eval.csv
+// (an Error when missing, empty or ragged).
+Progress read_progress(const std::filesystem::path& run_dir,
+                       const std::string& file = "progress.csv");
+// The table a column lives in: eval.csv for the evaluation columns
+// (eval_return_mean, ...), progress.csv otherwise.
+std::string table_of(const std::string& column);
 
 // The figures `posa compare` reports for one run, from its iterations'
 // mean episode returns weighted by the number of episodes that ended in

@@ -70,6 +70,8 @@ class ObsNormalizer {
 
   [[nodiscard]] RunningMeanStd& stats() { return stats_; }
   [[nodiscard]] const RunningMeanStd& stats() const { return stats_; }
+  [[nodiscard]] double clip() const { return clip_; }
+  [[nodiscard]] double epsilon() const { return epsilon_; }
   void save(io::ByteWriter& out) const;
   void load(io::ByteReader& in);
 

@@ -1,0 +1,106 @@
+#include "posa/algo/training_eval.hpp"
+
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <limits>
+#include <sstream>
+
+#include "posa/core/error.hpp"
+#include "posa/io/checkpoint.hpp"
+
+namespace posa::algo {
+namespace {
+
+constexpr std::uint64_t kSeedStream = 0xE7A1, kNoiseStream = 0xE7A2;
+
+std::string text(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.6g", v);
+  return buf;
+}
+
+// The best mean of the rows of a resumed run's eval.csv that it keeps.
+double best_logged(const std::filesystem::path& path, long resume_after) {
+  double best = -std::numeric_limits<double>::infinity();
+  std::ifstream in(path);
+  std::string line;
+  std::getline(in, line);  // header
+  while (std::getline(in, line)) {
+    std::stringstream row(line);
+    std::string iteration, steps, mean;
+    std::getline(row, iteration, ',');
+    std::getline(row, steps, ',');
+    std::getline(row, mean, ',');
+    if (!iteration.empty() && std::stol(iteration) <= resume_after)
+      best = std::max(best, std::stod(mean));
+  }
+  return best;
+}
+
+}  // namespace
+
+std::vector<std::string> eval_columns() {
+  return {"iteration",       "total_steps",     "eval_return_mean", "eval_return_std",
+          "eval_return_min", "eval_return_max", "eval_length_mean"};
+}
+
+TrainingEvaluator::TrainingEvaluator(const RunSpec& spec, const env::EnvFactory& make_env,
+                                     const RunDirectory* dir, long resume_after)
+    : spec_(spec), dir_(dir), best_(-std::numeric_limits<double>::infinity()) {
+  POSA_REQUIRE(spec.eval_every > 0, "TrainingEvaluator needs eval_every > 0");
+  POSA_REQUIRE(spec.ranks == 1,
+               "evaluation during training (eval_every) runs in one process; "
+               "this run has " +
+                   std::to_string(spec.ranks) + " ranks");
+  for (int t = 0; t < spec.threads; ++t) envs_.push_back(make_env());
+  if (dir_ == nullptr) return;
+  const auto path = dir_->path() / "eval.csv";
+  if (resume_after >= 0 && std::filesystem::exists(path)) best_ = best_logged(path, resume_after);
+  log_ = std::make_unique<io::ProgressLog>(path, eval_columns(), resume_after);
+}
+
+Evaluation TrainingEvaluator::evaluate(Trainer& trainer) {
+  SavedPolicy snapshot{trainer.spec(), trainer.policy(), trainer.obs_normalizer(),
+                       trainer.iteration(), trainer.total_steps()};
+  const int n = spec_.eval_episodes;
+  const int tasks = std::min<int>(n, static_cast<int>(envs_.size()));
+  std::vector<SavedPolicy> copies(static_cast<size_t>(tasks), snapshot);
+  Rng seeds(spec_.seed, kSeedStream);
+  std::vector<std::uint64_t> reset_seeds;
+  for (int k = 0; k < n; ++k) reset_seeds.push_back(seeds.next_u64());
+  Evaluation e;
+  e.returns.resize(static_cast<size_t>(n));
+  e.lengths.resize(static_cast<size_t>(n));
+  // Task t plays episodes t, t + tasks, ... on its own environment.
+  trainer.pool().run(tasks, [&](int t) {
+    for (int k = t; k < n; k += tasks) {
+      Rng noise(spec_.seed, kNoiseStream + static_cast<std::uint64_t>(k));
+      const Episode ep =
+          run_episode(copies[static_cast<size_t>(t)], *envs_[static_cast<size_t>(t)],
+                      reset_seeds[static_cast<size_t>(k)], !spec_.eval_stochastic, noise);
+      e.returns[static_cast<size_t>(k)] = ep.episode_return;
+      e.lengths[static_cast<size_t>(k)] = ep.length;
+    }
+  });
+  summarize(e);
+  return e;
+}
+
+std::optional<Evaluation> TrainingEvaluator::after_iteration(Trainer& trainer) {
+  if (trainer.iteration() % spec_.eval_every != 0 && !trainer.done()) return std::nullopt;
+  const Evaluation e = evaluate(trainer);
+  double mean_length = 0.0;
+  for (int l : e.lengths) mean_length += l / static_cast<double>(e.lengths.size());
+  if (log_)
+    log_->write_row({std::to_string(trainer.iteration()), std::to_string(trainer.total_steps()),
+                     text(e.mean), text(e.std), text(e.min), text(e.max), text(mean_length)});
+  if (e.mean > best_) {
+    best_ = e.mean;
+    if (dir_ != nullptr) trainer.checkpoint().write(dir_->path() / "best.posa");
+  }
+  reached_ = spec_.stop_at_return && e.mean >= *spec_.stop_at_return;
+  return e;
+}
+
+}  // namespace posa::algo
