@@ -20,9 +20,9 @@ class Policy:
     dict.
     """
 
-    def __init__(self, run_dir, seed=0):
+    def __init__(self, run_dir, seed=0, best=False):
         self.run_dir = os.fspath(run_dir)
-        self._policy = _posa.Policy(self.run_dir, seed)
+        self._policy = _posa.Policy(self.run_dir, seed, best)
         self.config = json.loads(self._policy.config_json)
         self.partition = self._policy.partition
         self.iteration = self._policy.iteration
@@ -44,6 +44,7 @@ class Policy:
         return f"<posa.Policy {self.config['env']} {self.config['estimator']} of {self.run_dir}>"
 
 
-def load(run_dir, seed=0):
-    """The policy of ``run_dir/checkpoint.posa``."""
-    return Policy(run_dir, seed=seed)
+def load(run_dir, seed=0, best=False):
+    """The policy of ``run_dir/checkpoint.posa`` (``best=True``: of
+    ``best.posa``, the best evaluated during training)."""
+    return Policy(run_dir, seed=seed, best=best)

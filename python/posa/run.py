@@ -14,16 +14,20 @@ from .policy import Policy
 class Run:
     """A run directory: ``config`` (config.json), ``progress`` (each column
     of progress.csv as a numpy array; text columns such as the partition as
-    lists) and ``load()`` for its policy."""
+    lists), ``evaluations`` (eval.csv the same way, None without
+    evaluations during training) and ``load()`` for its policy
+    (``load(best=True)``: the best evaluated one)."""
 
     def __init__(self, run_dir):
         self.dir = os.fspath(run_dir)
         with open(os.path.join(self.dir, "config.json")) as f:
             self.config = json.load(f)
         self.progress = _read_progress(os.path.join(self.dir, "progress.csv"))
+        evaluations = os.path.join(self.dir, "eval.csv")
+        self.evaluations = _read_progress(evaluations) if os.path.exists(evaluations) else None
 
-    def load(self, seed=0):
-        return Policy(self.dir, seed=seed)
+    def load(self, seed=0, best=False):
+        return Policy(self.dir, seed=seed, best=best)
 
     def __repr__(self):
         return f"<posa.Run {self.dir}>"

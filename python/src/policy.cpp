@@ -12,15 +12,23 @@
 #include "posa/algo/saved_policy.hpp"
 #include "posa/algo/task.hpp"
 #include "posa/core/rng.hpp"
+#include "posa/io/checkpoint.hpp"
 
 namespace posa::python {
 namespace {
 
+algo::SavedPolicy read(const std::string& run_dir, bool best) {
+  const std::filesystem::path dir(run_dir);
+  if (!best) return algo::read_policy(dir);
+  POSA_REQUIRE(std::filesystem::exists(dir / "best.posa"),
+               run_dir + ": no best.posa there (train with eval_every to keep one)");
+  return algo::read_policy(io::Checkpoint::read(dir / "best.posa"));
+}
+
 class PyPolicy {
  public:
-  PyPolicy(const std::string& run_dir, std::uint64_t seed)
-      : saved_(
-            with_value_errors([&] { return algo::read_policy(std::filesystem::path(run_dir)); })),
+  PyPolicy(const std::string& run_dir, std::uint64_t seed, bool best)
+      : saved_(with_value_errors([&] { return read(run_dir, best); })),
         task_(with_value_errors([&] { return algo::make_task(saved_.spec); })),
         noise_(seed, 0xA1) {}
 
@@ -86,7 +94,8 @@ void bind_policy(py::module_& m) {
   m.def("evaluation_seeds", &algo::evaluation_seeds, py::arg("seed"), py::arg("episodes"),
         "The reset seeds of posa eval's episodes for --seed.");
   py::class_<PyPolicy>(m, "Policy", "The policy of a run's checkpoint (see posa.load).")
-      .def(py::init<const std::string&, std::uint64_t>(), py::arg("run_dir"), py::arg("seed") = 0)
+      .def(py::init<const std::string&, std::uint64_t, bool>(), py::arg("run_dir"),
+           py::arg("seed") = 0, py::arg("best") = false)
       .def("act", &PyPolicy::act, py::arg("obs"), py::arg("deterministic") = true)
       .def("evaluate", &PyPolicy::evaluate, py::arg("episodes") = 10,
            py::arg("deterministic") = false, py::arg("seed") = 12345)

@@ -158,3 +158,15 @@ def test_act_takes_the_actions_posa_eval_takes(tmp_path, posa_cli):
             total += reward
             done = terminated or truncated
         assert total == want
+
+
+def test_evaluation_during_training(tmp_path):
+    run = posa.train("Quadratic-m4-k2", steps=1024, out=tmp_path / "ev", eval_every=2,
+                     eval_episodes=3, **SMALL)
+    assert list(run.evaluations["iteration"]) == [2.0, 4.0]
+    best = run.load(best=True)
+    assert best.iteration in (2, 4)
+    means = run.evaluations["eval_return_mean"]
+    assert best.iteration == int(run.evaluations["iteration"][int(np.argmax(means))])
+    with pytest.raises(ValueError, match="no best.posa"):
+        posa.load(tmp_path / "ev-none", best=True)
