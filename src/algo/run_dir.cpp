@@ -2,7 +2,9 @@
 
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <nlohmann/json.hpp>
+#include <sstream>
 
 #include "posa/algo/trainer.hpp"
 #include "posa/core/error.hpp"
@@ -98,11 +100,31 @@ void RunDirectory::start(const RunSpec& spec, long resume_after) {
   io::write_file_atomic(dir_ / "config.json", {text.begin(), text.end()});
   progress_ =
       std::make_unique<io::ProgressLog>(dir_ / "progress.csv", progress_columns(), resume_after);
+  if (spec.tensorboard) {
+    tensorboard_ = std::make_unique<io::EventWriter>(dir_ / "tb");
+    // Indented four spaces: TensorBoard's text plugin shows markdown.
+    std::string config;
+    std::istringstream lines(j.dump(2));
+    for (std::string line; std::getline(lines, line);) config += "    " + line + "\n";
+    tensorboard_->text("config", config, 0);
+  }
 }
 
 void RunDirectory::log(const IterationStats& stats) {
   POSA_REQUIRE(progress_ != nullptr, "the run directory has not been started");
-  progress_->write_row(progress_row(stats));
+  const std::vector<std::string> row = progress_row(stats);
+  progress_->write_row(row);
+  if (tensorboard_) log_scalars(*tensorboard_, progress_columns(), row, stats.total_steps);
+}
+
+void log_scalars(io::EventWriter& writer, const std::vector<std::string>& columns,
+                 const std::vector<std::string>& row, long step) {
+  for (std::size_t i = 0; i < columns.size() && i < row.size(); ++i) {
+    char* end = nullptr;
+    const double v = std::strtod(row[i].c_str(), &end);
+    if (!row[i].empty() && end != nullptr && *end == '\0' && std::isfinite(v))
+      writer.scalar(columns[i], v, step);
+  }
 }
 
 void RunDirectory::save(const io::Checkpoint& checkpoint) const {

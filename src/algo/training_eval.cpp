@@ -92,9 +92,16 @@ std::optional<Evaluation> TrainingEvaluator::after_iteration(Trainer& trainer) {
   const Evaluation e = evaluate(trainer);
   double mean_length = 0.0;
   for (int l : e.lengths) mean_length += l / static_cast<double>(e.lengths.size());
-  if (log_)
-    log_->write_row({std::to_string(trainer.iteration()), std::to_string(trainer.total_steps()),
-                     text(e.mean), text(e.std), text(e.min), text(e.max), text(mean_length)});
+  const std::vector<std::string> row{std::to_string(trainer.iteration()),
+                                     std::to_string(trainer.total_steps()),
+                                     text(e.mean),
+                                     text(e.std),
+                                     text(e.min),
+                                     text(e.max),
+                                     text(mean_length)};
+  if (log_) log_->write_row(row);
+  if (dir_ != nullptr && dir_->tensorboard() != nullptr)
+    log_scalars(*dir_->tensorboard(), eval_columns(), row, trainer.total_steps());
   if (e.mean > best_) {
     best_ = e.mean;
     if (dir_ != nullptr) trainer.checkpoint().write(dir_->path() / "best.posa");

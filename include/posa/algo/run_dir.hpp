@@ -15,6 +15,7 @@
 #include "posa/dist/communicator.hpp"
 #include "posa/env/registry.hpp"
 #include "posa/io/progress_log.hpp"
+#include "posa/io/tensorboard.hpp"
 
 namespace posa::io {
 class Checkpoint;
@@ -48,12 +49,22 @@ class RunDirectory {
   void start(const RunSpec& spec, long resume_after);
   void log(const IterationStats& stats);
   void save(const io::Checkpoint& checkpoint) const;
+  // With the tensorboard setting, DIR/tb's event file (a new one per
+  // start): the config as text, and every numeric column of each logged
+  // row as a scalar at step total_steps. Null otherwise.
+  [[nodiscard]] io::EventWriter* tensorboard() const { return tensorboard_.get(); }
 
  private:
   explicit RunDirectory(std::filesystem::path dir) : dir_(std::move(dir)) {}
   std::filesystem::path dir_;
   std::unique_ptr<io::ProgressLog> progress_;
+  std::unique_ptr<io::EventWriter> tensorboard_;
 };
+
+// Every value of `row` (under `columns`) that is a finite number, as a
+// scalar of `writer` at `step`.
+void log_scalars(io::EventWriter& writer, const std::vector<std::string>& columns,
+                 const std::vector<std::string>& row, long step);
 
 // The trainer of the run saved in `dir`: rank 0 reads its checkpoint and
 // broadcasts it (a collective; every rank passes the same dir). With

@@ -48,6 +48,8 @@ using Strings = std::vector<std::string>;
   X(envs, int, 4, "", range(1, 4096), "parallel environments of each process")                     \
   X(threads, int, 2, "", range(1, 256), "threads stepping the environments and running updates")   \
   X(checkpoint_every, int, 1, "iterations", at_least(1), "checkpoint interval")                    \
+  X(tensorboard, bool, false, "", any(),                                                          \
+    "also log to TensorBoard (DIR/tb): every numeric progress and evaluation column, the config")  \
   X(eval_every, int, 0, "iterations", at_least(0),                                                \
     "evaluate the policy every N iterations into eval.csv, its best in best.posa (0: never)")      \
   X(eval_episodes, int, 10, "", range(1, 100000), "episodes of each evaluation")                   \
