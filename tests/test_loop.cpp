@@ -50,10 +50,14 @@ TEST(Loop, StopsWhenAskedAndResumesToTheUninterruptedRun) {
     EXPECT_EQ(run_loop(t, &dir, hooks), LoopEnd::kStopped);
   }
   EXPECT_EQ(read_policy(cut).iteration, 2);  // the stop saved
-  auto resumed = resume_trainer(cut, dist::single_process());
-  RunDirectory dir = RunDirectory::open(cut);
-  dir.start(resumed->spec(), resumed->iteration());
-  EXPECT_EQ(run_loop(*resumed, &dir, {}), LoopEnd::kDone);
+  {
+    auto resumed = resume_trainer(cut, dist::single_process());
+    RunDirectory dir = RunDirectory::open(cut);
+    dir.start(resumed->spec(), resumed->iteration());
+    EXPECT_EQ(run_loop(*resumed, &dir, {}), LoopEnd::kDone);
+    // While it is open, no other writer (tests/test_run_dir_lock.cpp).
+    testing::expect_error([&] { (void)RunDirectory::create(cut, true); }, {"is being written"});
+  }
   EXPECT_EQ(testing::compare_with_golden(cut / "progress.csv", straight / "progress.csv"), "");
   // A second run into the same directory is refused; overwriting is asked for.
   testing::expect_error([&] { (void)RunDirectory::create(cut, false); }, {"already holds a run"});

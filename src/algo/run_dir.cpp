@@ -78,14 +78,18 @@ fs::path default_run_dir(const RunSpec& spec) {
 }
 
 RunDirectory RunDirectory::create(const fs::path& dir, bool overwrite) {
-  if (overwrite)
-    for (const char* f : {"checkpoint.posa", "progress.csv", "config.json"}) fs::remove(dir / f);
+  RunDirectory run(dir);  // the lock first
+  if (overwrite) {
+    for (const char* f :
+         {"checkpoint.posa", "progress.csv", "config.json", "eval.csv", "best.posa"})
+      fs::remove(dir / f);
+    fs::remove_all(dir / "tb");
+  }
   POSA_REQUIRE(!fs::exists(dir / "checkpoint.posa"),
                dir.string() +
                    " already holds a run: resume it, overwrite it or choose another "
                    "directory");
-  fs::create_directories(dir);
-  return RunDirectory(dir);
+  return run;
 }
 
 RunDirectory RunDirectory::open(const fs::path& dir) {

@@ -14,6 +14,7 @@
 #include "posa/algo/stats.hpp"
 #include "posa/dist/communicator.hpp"
 #include "posa/env/registry.hpp"
+#include "posa/io/dir_lock.hpp"
 #include "posa/io/progress_log.hpp"
 #include "posa/io/tensorboard.hpp"
 
@@ -36,7 +37,9 @@ std::filesystem::path default_run_dir(const RunSpec& spec);
 class RunDirectory {
  public:
   // A new run: an Error if `dir` holds one (a checkpoint), unless
-  // `overwrite`, which removes the run's files first.
+  // `overwrite`, which removes the run's files first. Both take the
+  // directory's lock (io::DirectoryLock) for the object's lifetime, first:
+  // a second writer, even one overwriting, fails before touching a file.
   static RunDirectory create(const std::filesystem::path& dir, bool overwrite);
   // The run in `dir`, to continue: an Error if it has no checkpoint.
   static RunDirectory open(const std::filesystem::path& dir);
@@ -55,8 +58,10 @@ class RunDirectory {
   [[nodiscard]] io::EventWriter* tensorboard() const { return tensorboard_.get(); }
 
  private:
-  explicit RunDirectory(std::filesystem::path dir) : dir_(std::move(dir)) {}
+  explicit RunDirectory(std::filesystem::path dir)
+      : dir_(std::move(dir)), lock_(std::make_unique<io::DirectoryLock>(dir_)) {}
   std::filesystem::path dir_;
+  std::unique_ptr<io::DirectoryLock> lock_;
   std::unique_ptr<io::ProgressLog> progress_;
   std::unique_ptr<io::EventWriter> tensorboard_;
 };
