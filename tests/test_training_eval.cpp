@@ -6,13 +6,13 @@
 
 #include <filesystem>
 #include <fstream>
-#include <sstream>
 
 #include "cli_runner.hpp"
 #include "posa/algo/evaluate.hpp"
 #include "posa/algo/saved_policy.hpp"
 #include "posa/algo/task.hpp"
 #include "posa/algo/training_eval.hpp"
+#include "posa/analysis/runs.hpp"
 #include "posa/io/checkpoint.hpp"
 #include "small_spec.hpp"
 
@@ -30,13 +30,7 @@ std::vector<std::vector<std::string>> csv(const fs::path& path) {
   std::vector<std::vector<std::string>> rows;
   std::ifstream in(path);
   std::string line;
-  while (std::getline(in, line)) {
-    std::vector<std::string> row;
-    std::stringstream s(line);
-    std::string cell;
-    while (std::getline(s, cell, ',')) row.push_back(cell);
-    rows.push_back(row);
-  }
+  while (std::getline(in, line)) rows.push_back(analysis::split_csv_record(line));
   return rows;
 }
 

@@ -26,17 +26,9 @@ struct EvalOptions {
   std::uint64_t seed = 12345;
 };
 
-// The run's last checkpoint, or with --best its best evaluated one.
-algo::SavedPolicy read_saved(const EvalOptions& opt) {
-  const std::filesystem::path dir(opt.run);
-  if (!opt.best) return algo::read_policy(dir);
-  POSA_REQUIRE(std::filesystem::exists(dir / "best.posa"),
-               opt.run + ": no best.posa there (train with --eval-every to keep one)");
-  return algo::read_policy(io::Checkpoint::read(dir / "best.posa"));
-}
-
 int run_eval(const EvalOptions& opt) {
-  algo::SavedPolicy saved = read_saved(opt);
+  const std::filesystem::path dir(opt.run);
+  algo::SavedPolicy saved = opt.best ? algo::read_best_policy(dir) : algo::read_policy(dir);
   const algo::RunSpec& cfg = saved.spec;
   auto task = algo::make_task(cfg);
   const algo::Evaluation e =

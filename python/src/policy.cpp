@@ -12,23 +12,17 @@
 #include "posa/algo/saved_policy.hpp"
 #include "posa/algo/task.hpp"
 #include "posa/core/rng.hpp"
-#include "posa/io/checkpoint.hpp"
 
 namespace posa::python {
 namespace {
 
-algo::SavedPolicy read(const std::string& run_dir, bool best) {
-  const std::filesystem::path dir(run_dir);
-  if (!best) return algo::read_policy(dir);
-  POSA_REQUIRE(std::filesystem::exists(dir / "best.posa"),
-               run_dir + ": no best.posa there (train with eval_every to keep one)");
-  return algo::read_policy(io::Checkpoint::read(dir / "best.posa"));
-}
-
 class PyPolicy {
  public:
   PyPolicy(const std::string& run_dir, std::uint64_t seed, bool best)
-      : saved_(with_value_errors([&] { return read(run_dir, best); })),
+      : saved_(with_value_errors([&] {
+          const std::filesystem::path dir(run_dir);
+          return best ? algo::read_best_policy(dir) : algo::read_policy(dir);
+        })),
         task_(with_value_errors([&] { return algo::make_task(saved_.spec); })),
         noise_(seed, 0xA1) {}
 
@@ -91,8 +85,10 @@ class PyPolicy {
 }  // namespace
 
 void bind_policy(py::module_& m) {
-  m.def("evaluation_seeds", &algo::evaluation_seeds, py::arg("seed"), py::arg("episodes"),
-        "The reset seeds of posa eval's episodes for --seed.");
+  m.def(
+      "evaluation_seeds",
+      [](std::uint64_t seed, int episodes) { return algo::evaluation_seeds(seed, episodes); },
+      py::arg("seed"), py::arg("episodes"), "The reset seeds of posa eval's episodes for --seed.");
   py::class_<PyPolicy>(m, "Policy", "The policy of a run's checkpoint (see posa.load).")
       .def(py::init<const std::string&, std::uint64_t, bool>(), py::arg("run_dir"),
            py::arg("seed") = 0, py::arg("best") = false)

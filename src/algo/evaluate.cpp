@@ -8,7 +8,7 @@
 namespace posa::algo {
 namespace {
 
-constexpr std::uint64_t kSeedStream = 0xE0, kNoiseStream = 0xE1;
+constexpr std::uint64_t kNoiseStream = 0xE1;
 
 }  // namespace
 
@@ -23,8 +23,9 @@ void summarize(Evaluation& e) {
   e.std = std::sqrt(sq);
 }
 
-std::vector<std::uint64_t> evaluation_seeds(std::uint64_t seed, int episodes) {
-  Rng seeds(seed, kSeedStream);
+std::vector<std::uint64_t> evaluation_seeds(std::uint64_t seed, int episodes,
+                                            std::uint64_t stream) {
+  Rng seeds(seed, stream);
   std::vector<std::uint64_t> out;
   for (int i = 0; i < episodes; ++i) out.push_back(seeds.next_u64());
   return out;

@@ -54,6 +54,13 @@ SavedPolicy read_policy(const io::Checkpoint& ck) {
   return saved;
 }
 
+SavedPolicy read_best_policy(const std::filesystem::path& run_dir) {
+  const auto path = run_dir / "best.posa";
+  POSA_REQUIRE(std::filesystem::exists(path),
+               run_dir.string() + ": no best.posa there (train with eval_every to keep one)");
+  return read_policy(io::Checkpoint::read(path));
+}
+
 SavedPolicy read_policy(const std::filesystem::path& run_dir) {
   const auto path = run_dir / "checkpoint.posa";
   POSA_REQUIRE(std::filesystem::exists(path), run_dir.string() + ": no checkpoint.posa there");

@@ -66,9 +66,7 @@ Evaluation TrainingEvaluator::evaluate(Trainer& trainer) {
   const int n = spec_.eval_episodes;
   const int tasks = std::min<int>(n, static_cast<int>(envs_.size()));
   std::vector<SavedPolicy> copies(static_cast<size_t>(tasks), snapshot);
-  Rng seeds(spec_.seed, kSeedStream);
-  std::vector<std::uint64_t> reset_seeds;
-  for (int k = 0; k < n; ++k) reset_seeds.push_back(seeds.next_u64());
+  const std::vector<std::uint64_t> reset_seeds = evaluation_seeds(spec_.seed, n, kSeedStream);
   Evaluation e;
   e.returns.resize(static_cast<size_t>(n));
   e.lengths.resize(static_cast<size_t>(n));

@@ -29,8 +29,11 @@ Episode run_episode(SavedPolicy& saved, env::Env& task, std::uint64_t reset_seed
 // Mean, std (population), min and max of `e.returns`.
 void summarize(Evaluation& e);
 
-// The reset seeds of episodes 0..n-1 of evaluate_policy(..., seed).
-std::vector<std::uint64_t> evaluation_seeds(std::uint64_t seed, int episodes);
+// The reset seeds of episodes 0..n-1 of evaluate_policy(..., seed): the
+// draws of stream (seed, stream).
+inline constexpr std::uint64_t kEvalSeedStream = 0xE0;
+std::vector<std::uint64_t> evaluation_seeds(std::uint64_t seed, int episodes,
+                                            std::uint64_t stream = kEvalSeedStream);
 
 // Acts with the mean (deterministic) or a sample of the policy; the task
 // clips the actions to its bounds.

@@ -33,5 +33,8 @@ RunSpec read_spec(const io::Checkpoint& checkpoint);
 SavedPolicy read_policy(const io::Checkpoint& checkpoint);
 // DIR/checkpoint.posa of a run directory; an Error when there is none.
 SavedPolicy read_policy(const std::filesystem::path& run_dir);
+// DIR/best.posa, the best evaluated policy of a run trained with
+// eval_every; an Error when there is none.
+SavedPolicy read_best_policy(const std::filesystem::path& run_dir);
 
 }  // namespace posa::algo
