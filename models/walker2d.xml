@@ -20,15 +20,32 @@
 
   <default>
     <joint limited="true" armature="0.01" damping="0.1"/>
-    <geom contype="1" conaffinity="0" condim="3" density="1000" friction="0.9 0.1 0.1"/>
+    <geom material="self" contype="1" conaffinity="0" condim="3" density="1000" friction="0.9 0.1 0.1"/>
     <motor ctrllimited="true" ctrlrange="-1 1" gear="100"/>
     <default class="root">
       <joint limited="false" armature="0" damping="0" stiffness="0"/>
     </default>
   </default>
 
+  <!-- Visual only, for posa record: a sky, a checked floor, colours and the
+       headlight. None of it is in mjData (cameras and lights would be, and
+       checkpoints save mjData whole), so the dynamics and saved states are
+       as they were. The camera that tracks the torso is posa's own. -->
+  <visual>
+    <headlight ambient="0.4 0.4 0.4" diffuse="0.8 0.8 0.8" specular="0.1 0.1 0.1"/>
+    <quality shadowsize="2048"/>
+  </visual>
+  <asset>
+    <texture name="sky" type="skybox" builtin="gradient" rgb1="0.45 0.6 0.75" rgb2="0.05 0.05 0.1"
+             width="256" height="256"/>
+    <texture name="checker" type="2d" builtin="checker" rgb1="0.35 0.42 0.5" rgb2="0.22 0.27 0.33"
+             width="256" height="256" mark="edge" markrgb="0.4 0.45 0.5"/>
+    <material name="floor" texture="checker" texrepeat="40 40" reflectance="0.1"/>
+    <material name="self" rgba="0.85 0.6 0.35 1"/>
+  </asset>
+
   <worldbody>
-    <geom name="floor" type="plane" size="40 40 40" conaffinity="1" friction="0.7 0.1 0.1"/>
+    <geom name="floor" material="floor" type="plane" size="40 40 40" conaffinity="1" friction="0.7 0.1 0.1"/>
 
     <body name="torso" pos="0 0 1.25">
       <joint name="rootx" class="root" type="slide" axis="1 0 0" pos="0 0 -1.25"/>

@@ -14,6 +14,7 @@ packages=(
   libgtest-dev       # tests
   libbenchmark-dev   # microbenchmarks
   gnuplot-nox        # learning-curve plots (PNG terminal)
+  ffmpeg libegl1 libegl-mesa0 libgl1 libopengl0 libgl1-mesa-dri libosmesa6 # videos: encoder, headless GL
   libopenmpi-dev openmpi-bin # distributed training (mpirun)
   python3-dev pybind11-dev python3-pybind11 python3-numpy # the Python package
   python3-pytest python3-setuptools python3-wheel python3-pip python3-venv # its tests and pip install

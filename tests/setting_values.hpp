@@ -25,6 +25,8 @@ inline const std::map<std::string, std::pair<std::string, std::string>>& two_val
       {"eval_episodes", {"10", "3"}},
       {"eval_stochastic", {"false", "true"}},
       {"stop_at_return", {"100", "-5.5"}},
+      {"video_every", {"0", "3"}},
+      {"video_size", {"480x360", "64x48"}},
       {"steps_per_iteration", {"1024", "4096"}},
       {"epochs", {"3", "10"}},
       {"minibatches", {"4", "32"}},

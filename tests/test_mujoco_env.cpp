@@ -14,6 +14,7 @@
 #include "posa/env/composite.hpp"
 #include "posa/env/mujoco/locomotion.hpp"
 #include "posa/env/registry.hpp"
+#include "posa/io/bytes.hpp"
 
 namespace posa::env {
 namespace {
@@ -379,6 +380,32 @@ TEST(MujocoEnv, SameSeedSameTrajectory) {
     EXPECT_EQ(run(17), run(17));  // bit-identical
     EXPECT_NE(run(17), run(18));
   }
+}
+
+// A saved episode holds the state and the position stage's results (the
+// bytes of mjData before its contacts), not the whole buffer, whose
+// constraint arrays are megabytes: the checkpoint of a Humanoid
+// environment stays small; and a model with large textures (posa's now
+// have a sky and a floor) saves no more than one without.
+TEST(MujocoEnv, SavedStateIsTheStateNotTheWholeBuffer) {
+  for (const char* id : {"Hopper-v4", "Humanoid-v4"}) {
+    auto e = env::make_env(id);
+    std::vector<double> obs(static_cast<size_t>(e->obs_dim()));
+    e->reset(3, obs);
+    io::ByteWriter out;
+    e->save_state(out);
+    EXPECT_LT(out.bytes().size(), 32U * 1024U) << id;
+  }
+  auto plain = env::make_env(
+      "Hopper-v4", {{"xml_file", std::string(POSA_TEST_DATA_DIR) + "/hopper_long_thigh.xml"}});
+  auto textured = env::make_env("Hopper-v4");
+  std::vector<double> obs(11);
+  plain->reset(3, obs);
+  textured->reset(3, obs);
+  io::ByteWriter a, b;
+  plain->save_state(a);
+  textured->save_state(b);
+  EXPECT_EQ(a.bytes().size(), b.bytes().size());
 }
 
 TEST(MujocoEnv, BadActionsAreClearErrors) {

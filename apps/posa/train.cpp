@@ -14,6 +14,7 @@
 #include "posa/algo/task.hpp"
 #include "posa/algo/trainer.hpp"
 #include "posa/algo/training_eval.hpp"
+#include "posa/algo/training_video.hpp"
 #include "posa/core/error.hpp"
 #include "posa/dist/communicator.hpp"
 #include "settings_cli.hpp"
@@ -88,6 +89,10 @@ int run_train(TrainOptions& opt) {
   std::unique_ptr<algo::Trainer> trainer = resuming
                                                ? algo::resume_trainer(dir, comm)
                                                : std::make_unique<algo::Trainer>(opt.config, &comm);
+  // Likewise a run that cannot record (no GL, no ffmpeg, no model).
+  std::optional<algo::TrainingRecorder> recorder;
+  if (writer && trainer->spec().video_every > 0)
+    recorder.emplace(trainer->spec(), algo::task_factory(trainer->spec()), dir);
   std::optional<algo::RunDirectory> run;
   if (writer) {
     run.emplace(resuming ? algo::RunDirectory::open(dir)
@@ -109,6 +114,12 @@ int run_train(TrainOptions& opt) {
   };
   hooks.after_iteration = [&](const algo::IterationStats& s) {
     if (!quiet) line(s);
+    if (recorder) {
+      const fs::path video = recorder->after_iteration(*trainer);
+      if (!video.empty() && !quiet)
+        std::fprintf(stderr, "%svideo at %ld steps: %s\n", line.tty ? "\n" : "", s.total_steps,
+                     video.c_str());
+    }
     if (!evaluator) return;
     const auto e = evaluator->after_iteration(*trainer);
     if (e && !quiet)

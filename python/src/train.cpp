@@ -14,6 +14,7 @@
 #include "posa/algo/task.hpp"
 #include "posa/algo/trainer.hpp"
 #include "posa/algo/training_eval.hpp"
+#include "posa/algo/training_video.hpp"
 #include "python_env.hpp"
 
 namespace posa::python {
@@ -45,7 +46,7 @@ std::unique_ptr<algo::Trainer> make_trainer(const algo::RunSpec& spec, const std
 // Runs the loop with the GIL released; asks Python for Ctrl-C between
 // iterations. Returns whether it was interrupted.
 bool run(algo::Trainer& trainer, algo::RunDirectory& dir, const py::object& progress,
-         algo::TrainingEvaluator* evaluator) {
+         algo::TrainingEvaluator* evaluator, algo::TrainingRecorder* recorder) {
   bool interrupted = false;
   algo::LoopHooks hooks;
   hooks.stop = [&interrupted, evaluator] {
@@ -57,6 +58,7 @@ bool run(algo::Trainer& trainer, algo::RunDirectory& dir, const py::object& prog
     return interrupted || (evaluator != nullptr && evaluator->reached_target());
   };
   hooks.after_iteration = [&](const algo::IterationStats& s) {
+    if (recorder != nullptr) recorder->after_iteration(trainer);
     if (evaluator != nullptr) evaluator->after_iteration(trainer);
     if (progress.is_none()) return;
     const py::gil_scoped_acquire gil;
@@ -79,6 +81,16 @@ std::string train(const py::dict& settings, const py::object& make_env, const st
   const std::filesystem::path dir = !resume.empty() ? std::filesystem::path(resume)
                                     : out.empty()   ? algo::default_run_dir(trainer->spec())
                                                     : std::filesystem::path(out);
+  // A run that cannot record fails before its directory is made; the
+  // recorder's GL context is current on this thread, where the loop runs.
+  std::optional<algo::TrainingRecorder> recorder;
+  if (trainer->spec().video_every > 0) {
+    const py::gil_scoped_release unlocked;  // a Python factory takes the GIL itself
+    with_value_errors([&] {
+      recorder.emplace(trainer->spec(), factory ? factory : algo::task_factory(trainer->spec()),
+                       dir);
+    });
+  }
   algo::RunDirectory run_dir = with_value_errors([&] {
     return resume.empty() ? algo::RunDirectory::create(dir, overwrite)
                           : algo::RunDirectory::open(dir);
@@ -91,7 +103,8 @@ std::string train(const py::dict& settings, const py::object& make_env, const st
     evaluator.emplace(trainer->spec(), factory ? factory : algo::task_factory(trainer->spec()),
                       &run_dir, resume_after);
   }
-  if (run(*trainer, run_dir, progress, evaluator ? &*evaluator : nullptr)) {
+  if (run(*trainer, run_dir, progress, evaluator ? &*evaluator : nullptr,
+          recorder ? &*recorder : nullptr)) {
     PyErr_SetString(PyExc_KeyboardInterrupt,
                     ("interrupted: saved iteration " + std::to_string(trainer->iteration()) +
                      " to " + dir.string() + "; continue with posa.train(resume=...)")

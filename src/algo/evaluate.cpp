@@ -6,12 +6,6 @@
 #include "posa/core/error.hpp"
 
 namespace posa::algo {
-namespace {
-
-constexpr std::uint64_t kNoiseStream = 0xE1;
-
-}  // namespace
-
 void summarize(Evaluation& e) {
   const auto n = static_cast<double>(e.returns.size());
   e.min = *std::min_element(e.returns.begin(), e.returns.end());
@@ -32,7 +26,7 @@ std::vector<std::uint64_t> evaluation_seeds(std::uint64_t seed, int episodes,
 }
 
 Episode run_episode(SavedPolicy& saved, env::Env& task, std::uint64_t reset_seed,
-                    bool deterministic, Rng& noise) {
+                    bool deterministic, Rng& noise, const StepHook& after_step) {
   const policy::GaussianPolicy& pi = saved.policy;
   policy::GaussianPolicy::Workspace ws;
   MatrixD obs(task.obs_dim(), 1);
@@ -41,6 +35,10 @@ Episode run_episode(SavedPolicy& saved, env::Env& task, std::uint64_t reset_seed
   const std::span<double> obs_span(obs.data(), static_cast<size_t>(obs.size()));
   task.reset(reset_seed, obs_span);
   Episode e;
+  if (after_step && !after_step(0)) {
+    e.cut = true;
+    return e;
+  }
   for (;;) {
     saved.observe(obs, obs_f);
     if (deterministic) {
@@ -52,7 +50,12 @@ Episode run_episode(SavedPolicy& saved, env::Env& task, std::uint64_t reset_seed
     const env::StepResult r = task.step(act, obs_span);
     e.episode_return += r.reward;
     ++e.length;
+    const bool more = !after_step || after_step(e.length);
     if (r.terminated || r.truncated) return e;
+    if (!more) {
+      e.cut = true;
+      return e;
+    }
   }
 }
 
@@ -61,7 +64,7 @@ Evaluation evaluate_policy(SavedPolicy& saved, env::Env& task, int episodes, boo
   POSA_REQUIRE(episodes >= 1, "episodes must be at least 1, got " + std::to_string(episodes));
   POSA_REQUIRE(task.obs_dim() == saved.policy.obs_dim() && task.act_dim() == saved.policy.act_dim(),
                "the task " + task.id() + " does not fit the policy's sizes");
-  Rng noise(seed, kNoiseStream);
+  Rng noise(seed, kEvalNoiseStream);
   Evaluation e;
   for (const std::uint64_t reset_seed : evaluation_seeds(seed, episodes)) {
     const Episode ep = run_episode(saved, task, reset_seed, deterministic, noise);

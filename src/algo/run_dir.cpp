@@ -84,6 +84,7 @@ RunDirectory RunDirectory::create(const fs::path& dir, bool overwrite) {
          {"checkpoint.posa", "progress.csv", "config.json", "eval.csv", "best.posa"})
       fs::remove(dir / f);
     fs::remove_all(dir / "tb");
+    fs::remove_all(dir / "videos");
   }
   POSA_REQUIRE(!fs::exists(dir / "checkpoint.posa"),
                dir.string() +

@@ -7,6 +7,7 @@
 #include <nlohmann/json.hpp>
 
 #include "posa/core/error.hpp"
+#include "posa/render/renderer.hpp"
 
 namespace posa::algo {
 namespace {
@@ -364,6 +365,12 @@ void RunSpec::validate() const {
                "stop_at_return needs evaluations: set eval_every");
   POSA_REQUIRE(eval_every == 0 || ranks == 1,
                "evaluation during training (eval_every) runs in one process only");
+  POSA_REQUIRE(video_every == 0 || ranks == 1,
+               "recording during training (video_every) runs in one process only");
+  {
+    render::RenderSettings size;
+    render::parse_size(video_size, size, "video_size");
+  }
   const std::string envs_text = ranks == 1 ? "envs (" + std::to_string(envs) + ")"
                                            : "envs times the ranks (" + std::to_string(envs) +
                                                  " x " + std::to_string(ranks) + ")";

@@ -47,6 +47,15 @@ std::string CompositeEnv::id() const {
   return std::to_string(copies_.size()) + "x-" + copies_.front()->id();
 }
 
+std::vector<RenderView> CompositeEnv::render_views() {
+  std::vector<RenderView> views;
+  for (auto& c : copies_) {
+    const std::vector<RenderView> v = c->render_views();
+    views.insert(views.end(), v.begin(), v.end());
+  }
+  return views;
+}
+
 void CompositeEnv::reset(std::uint64_t seed, std::span<double> obs) {
   Rng seeds(seed, 0xC0);
   std::size_t o = 0;

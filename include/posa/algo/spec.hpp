@@ -56,6 +56,9 @@ using Strings = std::vector<std::string>;
   X(eval_stochastic, bool, false, "", any(), "evaluate with sampled actions, not the mean")        \
   X(stop_at_return, std::optional<double>, std::nullopt, "", any(),                                \
     "stop after an evaluation whose mean return reaches this")                                     \
+  X(video_every, int, 0, "iterations", at_least(0),                                               \
+    "record a deterministic episode every N iterations into DIR/videos (0: never)")               \
+  X(video_size, std::string, "480x360", "", any(), "frame size of those videos, WIDTHxHEIGHT")     \
   /* PPO */                                                                                        \
   X(steps_per_iteration, int, 2048, "environment steps", at_least(1),                              \
     "rollout of one iteration, over all environments (of all processes)")                          \

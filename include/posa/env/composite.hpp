@@ -28,6 +28,8 @@ class CompositeEnv final : public Env {
   }
   [[nodiscard]] std::optional<Partition> true_partition() const override { return partition_; }
   [[nodiscard]] std::string model_xml() const override { return copies_.front()->model_xml(); }
+  // The copies' views in copy order.
+  [[nodiscard]] std::vector<RenderView> render_views() override;
   void reset(std::uint64_t seed, std::span<double> obs) override;
   StepResult step(std::span<const double> action, std::span<double> obs) override;
   [[nodiscard]] int elapsed_steps() const override { return steps_; }

@@ -7,6 +7,7 @@
 #include <optional>
 #include <span>
 #include <string>
+#include <vector>
 
 #include "posa/core/types.hpp"
 #include "posa/partition/partition.hpp"
@@ -16,7 +17,19 @@ class ByteWriter;
 class ByteReader;
 }  // namespace posa::io
 
+struct mjModel_;
+struct mjData_;
+
 namespace posa::env {
+
+// What a renderer draws of a task: a MuJoCo model and the data of its
+// current state (mjData is not const because MuJoCo's scene update writes
+// derived quantities into it).
+struct RenderView {
+  const mjModel_* model = nullptr;
+  mjData_* data = nullptr;
+  double dt = 0.0;  // simulated seconds per environment step
+};
 
 struct StepResult {
   double reward = 0.0;
@@ -44,6 +57,10 @@ class Env {
   [[nodiscard]] virtual double default_discount() const { return 0.99; }
   // The MJCF file the task loads (MuJoCo tasks only; empty otherwise).
   [[nodiscard]] virtual std::string model_xml() const { return {}; }
+  // The MuJoCo scenes showing the current state, one per simulated body of
+  // the task (a composite: one per copy, drawn side by side); empty for a
+  // task that cannot be rendered (no MuJoCo model).
+  [[nodiscard]] virtual std::vector<RenderView> render_views() { return {}; }
 
   // Starts an episode; every random draw of the reset (and of the episode,
   // where the task has randomness) comes from `seed`. Writes obs_dim() values.

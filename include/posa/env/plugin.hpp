@@ -31,7 +31,8 @@
 
 namespace posa::env {
 
-inline constexpr int kEnvPluginAbi = 1;
+// 2: Env::render_views.
+inline constexpr int kEnvPluginAbi = 2;
 
 // Loads the plugin at `path` and runs its registration, once per file and
 // process (a second load of the same file does nothing). One-line Errors

@@ -114,13 +114,35 @@ namespace posa::env {
 // mjData's arrays all live in one buffer whose layout depends only on the
 // model, so the buffer (with the simulation time) is the whole state,
 // solver warm start and the kinematics of the last step included.
+namespace {
+
+// The bytes of mjData's buffer a resumed episode needs: MuJoCo 2.2 lays
+// out first the state (qpos, qvel, act, qacc_warmstart, ctrl, applied
+// forces, mocap, qacc, act_dot, userdata, sensordata), then the position
+// stage's results (body poses, centres of mass, inertias, mass matrix),
+// which a task reads before its next mj_step (the progress marker), then
+// contacts, constraints, velocities and accelerations, which mj_step
+// recomputes before they are read. So the bytes before `contact`. Not the
+// whole buffer: its constraint arrays are megabytes per environment.
+// (Checkpoints written before this rule saved the first mjModel::nbuffer
+// bytes, which model-only assets such as textures lengthen, but which
+// cover the same prefix for posa's models; they load the same way.)
+std::size_t state_bytes(const mjData* d) {
+  POSA_REQUIRE(static_cast<const void*>(d->qpos) == d->buffer &&
+                   static_cast<const void*>(d->contact) > static_cast<const void*>(d->qM),
+               "MuJoCo's mjData layout is not the one posa saves");
+  return static_cast<std::size_t>(reinterpret_cast<const std::uint8_t*>(d->contact) -
+                                  static_cast<const std::uint8_t*>(d->buffer));
+}
+
+}  // namespace
+
 void MujocoEnv::save_state(io::ByteWriter& out) const {
   out.put_string(spec_.id);
   out.put<double>(data_->time);
   out.put<std::int32_t>(steps_);
   out.put_matrix(ctrl_);
-  out.put_array(static_cast<const std::uint8_t*>(data_->buffer),
-                static_cast<std::size_t>(model_->nbuffer));
+  out.put_array(static_cast<const std::uint8_t*>(data_->buffer), state_bytes(data_));
 }
 
 void MujocoEnv::load_state(io::ByteReader& in) {
@@ -130,7 +152,8 @@ void MujocoEnv::load_state(io::ByteReader& in) {
   const auto steps = in.get<std::int32_t>();
   VectorD ctrl = in.get_matrix<double>(model_->nu, 1, "control");
   const std::vector<std::uint8_t> buffer = in.get_array<std::uint8_t>();
-  POSA_REQUIRE(buffer.size() == static_cast<std::size_t>(model_->nbuffer),
+  POSA_REQUIRE(buffer.size() >= state_bytes(data_) &&
+                   buffer.size() <= static_cast<std::size_t>(data_->nbuffer),
                in.what() + ": saved simulator state has the wrong size for " + spec_.id);
   std::memcpy(data_->buffer, buffer.data(), buffer.size());
   data_->time = time;

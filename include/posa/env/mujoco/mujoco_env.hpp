@@ -56,6 +56,9 @@ class MujocoEnv : public Env {
   [[nodiscard]] const VectorD& action_high() const override { return high_; }
   [[nodiscard]] int horizon() const override { return spec_.horizon; }
   [[nodiscard]] std::string model_xml() const override { return spec_.model_path; }
+  [[nodiscard]] std::vector<RenderView> render_views() override {
+    return {{model_.get(), data_, dt()}};
+  }
   void reset(std::uint64_t seed, std::span<double> obs) override;
   StepResult step(std::span<const double> action, std::span<double> obs) override;
   [[nodiscard]] int elapsed_steps() const override { return steps_; }
