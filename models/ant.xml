@@ -35,14 +35,14 @@
        as they were. The camera that tracks the torso is posa's own. -->
   <visual>
     <headlight ambient="0.4 0.4 0.4" diffuse="0.8 0.8 0.8" specular="0.1 0.1 0.1"/>
-    <quality shadowsize="2048"/>
+    <quality offsamples="0"/>
   </visual>
   <asset>
     <texture name="sky" type="skybox" builtin="gradient" rgb1="0.45 0.6 0.75" rgb2="0.05 0.05 0.1"
              width="256" height="256"/>
     <texture name="checker" type="2d" builtin="checker" rgb1="0.35 0.42 0.5" rgb2="0.22 0.27 0.33"
              width="256" height="256" mark="edge" markrgb="0.4 0.45 0.5"/>
-    <material name="floor" texture="checker" texrepeat="40 40" reflectance="0.1"/>
+    <material name="floor" texture="checker" texrepeat="40 40"/>
     <material name="self" rgba="0.85 0.6 0.35 1"/>
   </asset>
 

@@ -33,6 +33,9 @@ int run_record(RecordOptions& opt) {
       opt.out.c_str(), opt.settings.episodes,
       opt.settings.deterministic ? "deterministic" : "stochastic", saved.spec.env.c_str(),
       saved.total_steps, rec.frames, rec.fps, rec.stride);
+  std::printf("  drawing %.1f ms per frame (%s), encoding %.1f ms per frame\n",
+              1e3 * rec.draw_seconds / rec.frames, renderer.gl_description().c_str(),
+              1e3 * rec.sink_seconds / rec.frames);
   for (std::size_t k = 0; k < rec.episodes.size(); ++k)
     std::printf("  episode %zu: return %.2f over %d steps%s\n", k, rec.episodes[k].episode_return,
                 rec.episodes[k].length, rec.episodes[k].cut ? " (cut at --max-steps)" : "");

@@ -1,5 +1,6 @@
 #include "posa/algo/record.hpp"
 
+#include <chrono>
 #include <cmath>
 
 #include "posa/core/error.hpp"
@@ -7,6 +8,8 @@
 
 namespace posa::algo {
 namespace {
+
+using Clock = std::chrono::steady_clock;
 
 double step_duration(env::Env& task) {
   const std::vector<env::RenderView> views = task.render_views();
@@ -38,8 +41,12 @@ Recording record_policy(SavedPolicy& saved, env::Env& task, const RecordSettings
   render::Frame frame;
   const StepHook draw = [&](int step) {
     if (step % rec.stride == 0) {
+      const auto t0 = Clock::now();
       renderer.render(task, frame);
+      const auto t1 = Clock::now();
       sink(frame);
+      rec.draw_seconds += std::chrono::duration<double>(t1 - t0).count();
+      rec.sink_seconds += std::chrono::duration<double>(Clock::now() - t1).count();
       ++rec.frames;
     }
     return settings.max_steps == 0 || step < settings.max_steps;

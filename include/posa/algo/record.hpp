@@ -32,6 +32,8 @@ struct Recording {
   int frames = 0;
   int stride = 1;
   double fps = 0.0;  // of the video: 1 / (stride * dt)
+  double draw_seconds = 0.0;  // in the renderer (scene, GL, read back)
+  double sink_seconds = 0.0;  // in the sink (the encoder's pipe)
 };
 
 // The frame stride for a task's step duration (an Error unless dt > 0 and
