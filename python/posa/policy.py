@@ -17,7 +17,8 @@ class Policy:
     to the task's bounds; stochastic actions draw from a generator seeded by
     ``seed``. ``evaluate(episodes=10, deterministic=False, seed=12345)``
     runs episodes exactly as ``posa eval`` does and returns its JSON as a
-    dict.
+    dict. ``record(out, ...)`` writes a video as ``posa record`` does, and
+    ``frames(...)`` returns its frames as an array.
     """
 
     def __init__(self, run_dir, seed=0, best=False):
@@ -39,6 +40,23 @@ class Policy:
         result = self._policy.evaluate(episodes, deterministic, seed)
         result["run"] = self.run_dir
         return result
+
+    def record(self, out, episodes=1, deterministic=False, size="640x480", camera="track",
+               fps=30.0, max_steps=0, seed=12345):
+        """A video of the policy, exactly as ``posa record`` draws it (MP4 or
+        GIF by the extension of ``out``); returns a dict with the frame
+        count, the video's fps and the episodes' returns and lengths."""
+        settings = _posa.RecordSettings(episodes, deterministic, size, camera, fps, max_steps,
+                                        seed)
+        return self._policy.record(os.fspath(out), settings)
+
+    def frames(self, episodes=1, deterministic=False, size="640x480", camera="track", fps=30.0,
+               max_steps=0, seed=12345):
+        """The frames ``record`` would encode, as a uint8 array of shape
+        (frames, height, width, 3), and the same dict."""
+        settings = _posa.RecordSettings(episodes, deterministic, size, camera, fps, max_steps,
+                                        seed)
+        return self._policy.frames(settings)
 
     def __repr__(self):
         return f"<posa.Policy {self.config['env']} {self.config['estimator']} of {self.run_dir}>"

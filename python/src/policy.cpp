@@ -1,6 +1,7 @@
 // _posa.Policy: the policy of a run directory's checkpoint, without its
 // trainer: batched actions (observation normaliser and clipping to the
-// task's bounds included) and evaluation episodes as `posa eval` runs them.
+// task's bounds included), evaluation episodes as `posa eval` runs them,
+// and videos (or their frames) as `posa record` draws them.
 
 #include <pybind11/stl.h>
 
@@ -9,6 +10,7 @@
 
 #include "bindings.hpp"
 #include "posa/algo/evaluate.hpp"
+#include "posa/algo/record.hpp"
 #include "posa/algo/saved_policy.hpp"
 #include "posa/algo/task.hpp"
 #include "posa/core/rng.hpp"
@@ -56,6 +58,34 @@ class PyPolicy {
                     py::arg("total_steps") = saved_.total_steps);
   }
 
+  // posa record's video into `out`; its summary as a dict.
+  py::dict record(const std::string& out, const algo::RecordSettings& settings) {
+    const algo::Recording rec = with_value_errors([&] {
+      const py::gil_scoped_release unlocked;
+      render::SceneRenderer renderer(*task_, settings.view);
+      return algo::record_video(saved_, *task_, settings, renderer, out);
+    });
+    return summary(rec, out);
+  }
+
+  // The frames posa record would encode, as a (frames, height, width, 3)
+  // uint8 array, and the same summary.
+  py::tuple frames(const algo::RecordSettings& settings) {
+    std::vector<std::uint8_t> pixels;
+    const algo::Recording rec = with_value_errors([&] {
+      const py::gil_scoped_release unlocked;
+      render::SceneRenderer renderer(*task_, settings.view);
+      return algo::record_policy(saved_, *task_, settings, renderer, [&](const render::Frame& f) {
+        pixels.insert(pixels.end(), f.rgb.begin(), f.rgb.end());
+      });
+    });
+    py::array_t<std::uint8_t> array(
+        {static_cast<py::ssize_t>(rec.frames), static_cast<py::ssize_t>(settings.view.height),
+         static_cast<py::ssize_t>(settings.view.width), static_cast<py::ssize_t>(3)});
+    std::copy(pixels.begin(), pixels.end(), array.mutable_data());
+    return py::make_tuple(array, summary(rec, ""));
+  }
+
   [[nodiscard]] std::string config_json() const {
     nlohmann::json j = saved_.spec;
     return j.dump();
@@ -75,6 +105,19 @@ class PyPolicy {
     return out;
   }
 
+  py::dict summary(const algo::Recording& rec, const std::string& out) const {
+    std::vector<double> returns;
+    std::vector<int> lengths;
+    for (const algo::Episode& e : rec.episodes) {
+      returns.push_back(e.episode_return);
+      lengths.push_back(e.length);
+    }
+    return py::dict(py::arg("out") = out, py::arg("env") = saved_.spec.env,
+                    py::arg("frames") = rec.frames, py::arg("fps") = rec.fps,
+                    py::arg("stride") = rec.stride, py::arg("returns") = returns,
+                    py::arg("lengths") = lengths);
+  }
+
   algo::SavedPolicy saved_;
   std::unique_ptr<env::Env> task_;
   Rng noise_;
@@ -85,6 +128,22 @@ class PyPolicy {
 }  // namespace
 
 void bind_policy(py::module_& m) {
+  py::class_<algo::RecordSettings>(m, "RecordSettings",
+                                   "What posa record draws (see Policy.record).")
+      .def(py::init([](int episodes, bool deterministic, const std::string& size,
+                       const std::string& camera, double fps, int max_steps, std::uint64_t seed) {
+             algo::RecordSettings s;
+             s.episodes = episodes;
+             s.deterministic = deterministic;
+             with_value_errors([&] { render::parse_size(size, s.view, "size"); });
+             s.view.camera = camera;
+             s.fps = fps;
+             s.max_steps = max_steps;
+             s.seed = seed;
+             return s;
+           }),
+           py::arg("episodes"), py::arg("deterministic"), py::arg("size"), py::arg("camera"),
+           py::arg("fps"), py::arg("max_steps"), py::arg("seed"));
   m.def(
       "evaluation_seeds",
       [](std::uint64_t seed, int episodes) { return algo::evaluation_seeds(seed, episodes); },
@@ -95,6 +154,8 @@ void bind_policy(py::module_& m) {
       .def("act", &PyPolicy::act, py::arg("obs"), py::arg("deterministic") = true)
       .def("evaluate", &PyPolicy::evaluate, py::arg("episodes") = 10,
            py::arg("deterministic") = false, py::arg("seed") = 12345)
+      .def("record", &PyPolicy::record, py::arg("out"), py::arg("settings"))
+      .def("frames", &PyPolicy::frames, py::arg("settings"))
       .def_property_readonly("config_json", &PyPolicy::config_json)
       .def_property_readonly(
           "partition", [](const PyPolicy& p) { return p.saved().policy.partition().blocks(); })
