@@ -9,7 +9,9 @@
 #include <fstream>
 #include <limits>
 #include <nlohmann/json.hpp>
+#include <tuple>
 
+#include "error_matchers.hpp"
 #include "posa/core/error.hpp"
 #include "posa/env/composite.hpp"
 #include "posa/env/mujoco/locomotion.hpp"
@@ -455,6 +457,52 @@ TEST(CompositeEnv, ConcatenatesCopiesAndSumsRewards) {
     }
     if (r.terminated) break;
   }
+}
+
+// independent=true: a copy that terminates is reset on its own with the
+// next draw of Rng(seed, 0xC1) while the others go on, and the composite
+// runs to its horizon. Replayed with two standalone copies.
+TEST(CompositeEnv, IndependentCopiesResetOnTheirOwnAndRunToTheHorizon) {
+  auto made = make_env("2x-Hopper-v4:independent=true");
+  auto& composite = dynamic_cast<CompositeEnv&>(*made);
+  EXPECT_TRUE(composite.independent());
+  EXPECT_EQ(composite.true_partition()->to_string(), "0,1,2|3,4,5");
+  HopperEnv a, b;
+  Rng seeds(5, 0xC0), resets(5, 0xC1);
+  std::vector<double> obs(22), oa(11), ob(11);
+  composite.reset(5, obs);
+  a.reset(seeds.next_u64(), oa);
+  b.reset(seeds.next_u64(), ob);
+  Rng rng(2);
+  int own_resets = 0;
+  double total = 0.0, replayed = 0.0;
+  for (int t = 1; t <= 1000; ++t) {
+    std::vector<double> act = random_action(composite, rng);
+    for (int j = 0; j < 3; ++j) act[static_cast<size_t>(j)] = 1.0;  // copy 0 falls often
+    const StepResult r = composite.step(act, obs);
+    const StepResult ra = a.step(std::span<const double>(act).subspan(0, 3), oa);
+    const StepResult rb = b.step(std::span<const double>(act).subspan(3, 3), ob);
+    for (auto [done, env, o] : {std::tuple{ra.terminated || ra.truncated, &a, &oa},
+                                std::tuple{rb.terminated || rb.truncated, &b, &ob}}) {
+      if (!done) continue;
+      env->reset(resets.next_u64(), *o);
+      ++own_resets;
+    }
+    total += r.reward;
+    replayed += ra.reward + rb.reward;
+    ASSERT_FALSE(r.terminated) << "step " << t;
+    ASSERT_EQ(r.truncated, t == 1000) << "step " << t;
+    for (size_t i = 0; i < 11; ++i) {
+      ASSERT_EQ(obs[i], oa[i]) << "step " << t;
+      ASSERT_EQ(obs[11 + i], ob[i]) << "step " << t;
+    }
+  }
+  EXPECT_EQ(total, replayed);
+  EXPECT_GE(own_resets, 2);
+  EXPECT_EQ(composite.copy_resets(), own_resets);
+  testing::expect_error(
+      [] { make_env("2x-Hopper-v4:independent=yes"); },
+      {"composite '2x-Hopper-v4': option independent must be true or false, got 'yes'"});
 }
 
 TEST(CompositeEnv, EndsWhenAnyCopyTerminates) {

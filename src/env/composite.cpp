@@ -7,6 +7,8 @@
 namespace posa::env {
 namespace {
 
+constexpr std::uint64_t kCopyResetStream = 0xC1;
+
 Partition copies_partition(const std::vector<std::unique_ptr<Env>>& copies) {
   POSA_REQUIRE(!copies.empty(), "a composite task needs at least one copy");
   std::vector<std::vector<int>> blocks;
@@ -26,8 +28,11 @@ Partition copies_partition(const std::vector<std::unique_ptr<Env>>& copies) {
 
 }  // namespace
 
-CompositeEnv::CompositeEnv(std::vector<std::unique_ptr<Env>> copies)
-    : copies_(std::move(copies)), partition_(copies_partition(copies_)) {
+CompositeEnv::CompositeEnv(std::vector<std::unique_ptr<Env>> copies, bool independent)
+    : copies_(std::move(copies)),
+      partition_(copies_partition(copies_)),
+      independent_(independent),
+      reset_seeds_(0, kCopyResetStream) {
   for (const auto& c : copies_) {
     obs_dim_ += c->obs_dim();
     act_dim_ += c->act_dim();
@@ -64,7 +69,9 @@ void CompositeEnv::reset(std::uint64_t seed, std::span<double> obs) {
     c->reset(seeds.next_u64(), obs.subspan(o, n));
     o += n;
   }
+  reset_seeds_ = Rng(seed, kCopyResetStream);
   steps_ = 0;
+  copy_resets_ = 0;
 }
 
 StepResult CompositeEnv::step(std::span<const double> action, std::span<double> obs) {
@@ -78,7 +85,12 @@ StepResult CompositeEnv::step(std::span<const double> action, std::span<double> 
     const auto m = static_cast<std::size_t>(c->act_dim());
     const StepResult r = c->step({clipped_.data() + a, m}, obs.subspan(o, n));
     total.reward += r.reward;
-    total.terminated = total.terminated || r.terminated;
+    if (independent_ && (r.terminated || r.truncated)) {
+      c->reset(reset_seeds_.next_u64(), obs.subspan(o, n));
+      ++copy_resets_;
+    } else {
+      total.terminated = total.terminated || r.terminated;
+    }
     o += n;
     a += m;
   }
@@ -87,13 +99,23 @@ StepResult CompositeEnv::step(std::span<const double> action, std::span<double> 
   return total;
 }
 
+// (Independent copies add their reset stream and count after the steps;
+// the default layout is unchanged, so older checkpoints still load.)
 void CompositeEnv::save_state(io::ByteWriter& out) const {
   out.put<std::int32_t>(steps_);
+  if (independent_) {
+    io::put_rng(out, reset_seeds_);
+    out.put<std::int32_t>(copy_resets_);
+  }
   for (const auto& c : copies_) c->save_state(out);
 }
 
 void CompositeEnv::load_state(io::ByteReader& in) {
   steps_ = in.get<std::int32_t>();
+  if (independent_) {
+    io::get_rng(in, reset_seeds_);
+    copy_resets_ = in.get<std::int32_t>();
+  }
   for (auto& c : copies_) c->load_state(in);
 }
 

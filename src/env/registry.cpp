@@ -56,9 +56,11 @@ std::vector<EnvFamily> builtin_families() {
                      return make_locomotion(name, args);
                    }});
   out.push_back({"<N>x-<id>",
-                 "composite: independent copies side by side, one action block per copy",
-                 "",
-                 {"2x-Hopper-v4", "3x-Hopper-v4", "2x-Walker2d-v4", "2x-Ant-v4"},
+                 "composite: copies side by side, one action block per copy",
+                 "independent=false: true resets each copy that terminates on its own and runs "
+                 "the composite to its horizon (other options go to the copies)",
+                 {"2x-Hopper-v4", "3x-Hopper-v4", "2x-Walker2d-v4", "2x-Ant-v4",
+                  "2x-Hopper-v4:independent=true"},
                  [](const std::string& id) {
                    static const std::regex composite(R"(^([0-9]+)x-(.+)$)");
                    return std::regex_match(id, composite);
@@ -118,9 +120,19 @@ std::unique_ptr<Env> make_composite(const std::string& id, const EnvArgs& args) 
   POSA_REQUIRE(
       n >= 1 && n <= kMaxCopies,
       "composite '" + id + "': the number of copies must be 1.." + std::to_string(kMaxCopies));
+  // `independent` is the composite's; every other option goes to the copies.
+  EnvArgs copy_args = args;
+  bool independent = false;
+  if (const auto it = copy_args.find("independent"); it != copy_args.end()) {
+    POSA_REQUIRE(it->second == "true" || it->second == "false",
+                 "composite '" + id + "': option independent must be true or false, got '" +
+                     it->second + "'");
+    independent = it->second == "true";
+    copy_args.erase(it);
+  }
   std::vector<std::unique_ptr<Env>> copies;
-  for (int i = 0; i < n; ++i) copies.push_back(make_env(match[2].str(), args));
-  return std::make_unique<CompositeEnv>(std::move(copies));
+  for (int i = 0; i < n; ++i) copies.push_back(make_env(match[2].str(), copy_args));
+  return std::make_unique<CompositeEnv>(std::move(copies), independent);
 }
 
 }  // namespace

@@ -1,21 +1,28 @@
 #pragma once
-// `Nx-<id>`: N independent copies of a task side by side (docs/ENVIRONMENTS.md,
-// "Composite tasks"). Observations and actions concatenate, rewards add,
-// and the episode ends when any copy terminates. The action blocks are
-// known (one per copy, refined by the copy's own blocks where it has
-// them), which makes composites the test bed for partition learning on
-// real physics.
+// `Nx-<id>`: N copies of a task side by side (docs/ENVIRONMENTS.md,
+// "Composite tasks"). Observations and actions concatenate and rewards
+// add. By default the episode ends when any copy terminates: the copies
+// share their fate, so the true action-value couples every copy's
+// actions through the shared termination. With `independent` (the task
+// option independent=true) each copy that terminates is reset at once, on
+// its own, with a seed of the composite's stream (seed, 0xC1), and the
+// composite runs to its horizon: its return is every copy's reward summed
+// over the horizon, its Q the sum of the copies' Q, and so its action
+// blocks are truly separate. The action blocks are known (one per copy,
+// refined by the copy's own blocks where it has them), which makes
+// composites the test bed for partition learning on real physics.
 
 #include <memory>
 #include <vector>
 
+#include "posa/core/rng.hpp"
 #include "posa/env/env.hpp"
 
 namespace posa::env {
 
 class CompositeEnv final : public Env {
  public:
-  explicit CompositeEnv(std::vector<std::unique_ptr<Env>> copies);
+  explicit CompositeEnv(std::vector<std::unique_ptr<Env>> copies, bool independent = false);
 
   [[nodiscard]] std::string id() const override;
   [[nodiscard]] Index obs_dim() const override { return obs_dim_; }
@@ -37,6 +44,10 @@ class CompositeEnv final : public Env {
   void load_state(io::ByteReader& in) override;
 
   [[nodiscard]] int num_copies() const { return static_cast<int>(copies_.size()); }
+  [[nodiscard]] bool independent() const { return independent_; }
+  // With independent copies: the copies' episodes that ended (and were
+  // reset) inside the current composite episode.
+  [[nodiscard]] int copy_resets() const { return copy_resets_; }
   [[nodiscard]] const Env& copy(int i) const { return *copies_[static_cast<size_t>(i)]; }
   Env& copy(int i) { return *copies_[static_cast<size_t>(i)]; }
 
@@ -45,7 +56,9 @@ class CompositeEnv final : public Env {
   Index obs_dim_ = 0, act_dim_ = 0;
   VectorD low_, high_, clipped_;
   Partition partition_;
-  int steps_ = 0;
+  bool independent_ = false;
+  Rng reset_seeds_;  // independent copies: the seeds of their own resets
+  int steps_ = 0, copy_resets_ = 0;
 };
 
 }  // namespace posa::env
