@@ -22,7 +22,13 @@ add_dependencies(posa_tests posa_cli)
 foreach(plugin ${POSA_TEST_PLUGINS})
   add_dependencies(posa_tests posa_test_${plugin})
 endforeach()
-gtest_discover_tests(posa_tests DISCOVERY_TIMEOUT 60)
+if(POSA_SANITIZE)
+  # Leaks inside system libraries the tests load (lsan.supp says which).
+  gtest_discover_tests(posa_tests DISCOVERY_TIMEOUT 60
+    PROPERTIES ENVIRONMENT "LSAN_OPTIONS=suppressions=${CMAKE_CURRENT_SOURCE_DIR}/lsan.supp")
+else()
+  gtest_discover_tests(posa_tests DISCOVERY_TIMEOUT 60)
+endif()
 
 # The allocation-counting test replaces the C allocator, which the
 # sanitizers replace too: only in builds without them.

@@ -131,23 +131,25 @@ class OsMesaContext final : public GlContext {
     if (lib_ == nullptr) throw Error("cannot open libOSMesa.so.8 (" + dl_error() + ")");
     const auto create =
         symbol<void* (*)(unsigned, int, int, int, void*)>(lib_, "OSMesaCreateContextExt");
-    const auto current =
+    current_ =
         symbol<unsigned char (*)(void*, void*, unsigned, int, int)>(lib_, "OSMesaMakeCurrent");
     const auto get_proc = symbol<void* (*)(const char*)>(lib_, "OSMesaGetProcAddress");
     destroy_ = symbol<void (*)(void*)>(lib_, "OSMesaDestroyContext");
-    if (create == nullptr || current == nullptr || get_proc == nullptr || destroy_ == nullptr)
+    if (create == nullptr || current_ == nullptr || get_proc == nullptr || destroy_ == nullptr)
       throw Error("libOSMesa.so.8 lacks the OSMesa functions");
     context_ = create(kGlRgba, 24, 8, 0, nullptr);
     if (context_ == nullptr) throw Error("OSMesa cannot create a context");
     // MuJoCo draws into a framebuffer object of its own (mjFB_OFFSCREEN);
     // the context's own buffer only has to exist.
     buffer_.resize(4 * kSide * kSide);
-    if (current(context_, buffer_.data(), kGlUnsignedByte, kSide, kSide) == 0)
+    if (current_(context_, buffer_.data(), kGlUnsignedByte, kSide, kSide) == 0)
       throw Error("OSMesa cannot make its context current");
     renderer_ = gl_renderer(get_proc("glGetString"));
   }
   ~OsMesaContext() override {
-    if (context_ != nullptr) destroy_(context_);
+    if (context_ == nullptr) return;
+    current_(nullptr, nullptr, 0, 0, 0);  // releases the context's framebuffer
+    destroy_(context_);
   }
   OsMesaContext(const OsMesaContext&) = delete;
   OsMesaContext& operator=(const OsMesaContext&) = delete;
@@ -159,6 +161,7 @@ class OsMesaContext final : public GlContext {
   static constexpr int kSide = 16;
   void* lib_ = nullptr;
   void* context_ = nullptr;
+  unsigned char (*current_)(void*, void*, unsigned, int, int) = nullptr;
   void (*destroy_)(void*) = nullptr;
   std::vector<unsigned char> buffer_;
   std::string renderer_;
