@@ -122,6 +122,7 @@ TEST(Record, RecordedEpisodesAreTheEvaluatedOnes) {
   algo::RecordSettings settings = small_view(0);
   settings.episodes = 2;
   settings.deterministic = true;
+  settings.fps = 2.0;  // a frame every 62 steps: the episodes matter here, not the pictures
   algo::Recording rec;
   record_frames("Hopper-v4", settings, &rec);
   algo::SavedPolicy saved = fresh_policy("Hopper-v4");

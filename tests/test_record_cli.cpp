@@ -109,59 +109,60 @@ const fs::path& hopper_run() {
   return dir;
 }
 
-TEST(RecordCli, Mp4HasTheReportedFrames) {
-  const fs::path out = fresh_dir("record-mp4").string() + ".mp4";
-  const auto r = run_cli("record --run " + hopper_run().string() + " --out " + out.string() +
-                         " --size 96x64 --max-steps 30 --deterministic");
-  ASSERT_EQ(r.exit_code, 0) << r.output;
-  const Mp4Info m = probe(out);
-  EXPECT_EQ(m.codec, "h264");
-  EXPECT_EQ(m.width, 96);
-  EXPECT_EQ(m.height, 64);
-  EXPECT_GE(reported_frames(r.output), 2);
-  EXPECT_EQ(m.frames, reported_frames(r.output)) << r.output;
-  fs::remove(out);
-}
-
-TEST(RecordCli, EglAndOsMesaDrawTheSameVideo) {
-  const fs::path dir = fresh_dir("record-backends");
-  fs::create_directories(dir);
-  const std::string base = "record --run " + hopper_run().string() +
-                           " --size 64x48 --max-steps 12 --deterministic --out ";
-  auto r = run_cli(base + (dir / "egl.gif").string(), "POSA_GL=egl");
-  ASSERT_EQ(r.exit_code, 0) << r.output;
-  r = run_cli(base + (dir / "osmesa.gif").string(), "POSA_GL=osmesa");
-  ASSERT_EQ(r.exit_code, 0) << r.output;
-  EXPECT_EQ(read_gif(dir / "osmesa.gif").images, reported_frames(r.output));
-  // Both are Mesa's software rasteriser here; a GPU's EGL driver may differ.
-  const auto same = run_shell("cmp " + shell_quote((dir / "egl.gif").string()) + " " +
-                              shell_quote((dir / "osmesa.gif").string()));
-  if (same.exit_code != 0) std::printf("EGL and OSMesa drew different pixels (not an error)\n");
-  fs::remove_all(dir);
-}
-
-TEST(RecordCli, OddSizesArePaddedForH264) {
-  const fs::path out = fresh_dir("record-odd").string() + ".mp4";
-  const auto r = run_cli("record --run " + hopper_run().string() + " --out " + out.string() +
-                         " --size 65x49 --max-steps 8");
-  ASSERT_EQ(r.exit_code, 0) << r.output;
-  const Mp4Info m = probe(out);
-  EXPECT_EQ(m.width, 66);
-  EXPECT_EQ(m.height, 50);
-  fs::remove(out);
-}
-
-TEST(RecordCli, GifHasTheReportedFrames) {
-  const fs::path out = fresh_dir("record-gif").string() + ".gif";
-  const auto r = run_cli("record --run " + hopper_run().string() + " --out " + out.string() +
-                         " --size 64x48 --max-steps 20 --fps 25 --episodes 2");
-  ASSERT_EQ(r.exit_code, 0) << r.output;
-  const GifInfo g = read_gif(out);
-  EXPECT_TRUE(g.complete);
-  EXPECT_EQ(g.width, 64);
-  EXPECT_EQ(g.height, 48);
-  EXPECT_EQ(g.images, reported_frames(r.output)) << r.output;
-  fs::remove(out);
+// One test for the file formats and backends, so that the sanitizer build
+// trains the shared run once (each test runs in a process of its own).
+TEST(RecordCli, FilesAreValidAndHaveTheReportedFrames) {
+  {  // Mp4HasTheReportedFrames
+    const fs::path out = fresh_dir("record-mp4").string() + ".mp4";
+    const auto r = run_cli("record --run " + hopper_run().string() + " --out " + out.string() +
+                           " --size 96x64 --max-steps 30 --deterministic");
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+    const Mp4Info m = probe(out);
+    EXPECT_EQ(m.codec, "h264");
+    EXPECT_EQ(m.width, 96);
+    EXPECT_EQ(m.height, 64);
+    EXPECT_GE(reported_frames(r.output), 2);
+    EXPECT_EQ(m.frames, reported_frames(r.output)) << r.output;
+    fs::remove(out);
+  }
+  {  // EglAndOsMesaDrawTheSameVideo
+    const fs::path dir = fresh_dir("record-backends");
+    fs::create_directories(dir);
+    const std::string base = "record --run " + hopper_run().string() +
+                             " --size 64x48 --max-steps 12 --deterministic --out ";
+    auto r = run_cli(base + (dir / "egl.gif").string(), "POSA_GL=egl");
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+    r = run_cli(base + (dir / "osmesa.gif").string(), "POSA_GL=osmesa");
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+    EXPECT_EQ(read_gif(dir / "osmesa.gif").images, reported_frames(r.output));
+    // Both are Mesa's software rasteriser here; a GPU's EGL driver may differ.
+    const auto same = run_shell("cmp " + shell_quote((dir / "egl.gif").string()) + " " +
+                                shell_quote((dir / "osmesa.gif").string()));
+    if (same.exit_code != 0) std::printf("EGL and OSMesa drew different pixels (not an error)\n");
+    fs::remove_all(dir);
+  }
+  {  // OddSizesArePaddedForH264
+    const fs::path out = fresh_dir("record-odd").string() + ".mp4";
+    const auto r = run_cli("record --run " + hopper_run().string() + " --out " + out.string() +
+                           " --size 65x49 --max-steps 8");
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+    const Mp4Info m = probe(out);
+    EXPECT_EQ(m.width, 66);
+    EXPECT_EQ(m.height, 50);
+    fs::remove(out);
+  }
+  {  // GifHasTheReportedFrames
+    const fs::path out = fresh_dir("record-gif").string() + ".gif";
+    const auto r = run_cli("record --run " + hopper_run().string() + " --out " + out.string() +
+                           " --size 64x48 --max-steps 20 --fps 25 --episodes 2");
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+    const GifInfo g = read_gif(out);
+    EXPECT_TRUE(g.complete);
+    EXPECT_EQ(g.width, 64);
+    EXPECT_EQ(g.height, 48);
+    EXPECT_EQ(g.images, reported_frames(r.output)) << r.output;
+    fs::remove(out);
+  }
 }
 
 TEST(RecordCli, MissingOrFailingFfmpegIsOneLineAndLeavesNoFile) {
