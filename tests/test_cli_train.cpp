@@ -225,7 +225,7 @@ TEST(CliEnvs, JsonListsEveryTaskWithItsSizes) {
   for (const char* id :
        {"Hopper-v4", "Walker2d-v4", "HalfCheetah-v4", "Ant-v4", "Humanoid-v4", "2x-Hopper-v4",
         "3x-Hopper-v4", "2x-Walker2d-v4", "2x-Ant-v4", "Quadratic-m4-k2", "Quadratic-m10-k2",
-        "Quadratic-m20-k4", "Quadratic-m40-k8"})
+        "Quadratic-m20-k4", "Quadratic-m40-k8", "PointMass-n20"})
     ASSERT_TRUE(by_id.count(id)) << id;
   EXPECT_EQ(by_id["Hopper-v4"]["obs_dim"], 11);
   EXPECT_EQ(by_id["Humanoid-v4"]["act_dim"], 17);
@@ -237,6 +237,9 @@ TEST(CliEnvs, JsonListsEveryTaskWithItsSizes) {
   EXPECT_EQ(by_id["3x-Hopper-v4"]["true_partition"].size(), 3u);
   EXPECT_EQ(by_id["Quadratic-m40-k8"]["true_partition"].size(), 8u);
   EXPECT_EQ(by_id["Quadratic-m4-k2"]["horizon"], 200);
+  EXPECT_EQ(by_id["PointMass-n20"]["obs_dim"], 100);
+  EXPECT_EQ(by_id["PointMass-n20"]["act_dim"], 40);
+  EXPECT_EQ(by_id["PointMass-n20"]["true_partition"].size(), 20u);
 }
 
 TEST(CliBench, JsonHasTheDocumentedKeys) {

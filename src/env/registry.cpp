@@ -9,6 +9,7 @@
 #include "posa/core/error.hpp"
 #include "posa/env/composite.hpp"
 #include "posa/env/mujoco/locomotion.hpp"
+#include "posa/env/point_mass.hpp"
 #include "posa/env/quadratic.hpp"
 #include "registration_source.hpp"
 
@@ -72,6 +73,14 @@ std::vector<EnvFamily> builtin_families() {
                  [](const std::string& id) { return id.rfind("Quadratic-", 0) == 0; },
                  [](const std::string& id, const EnvArgs& args) -> std::unique_ptr<Env> {
                    return std::make_unique<QuadraticEnv>(parse_quadratic(id, args));
+                 }});
+  out.push_back({"PointMass-n<N>",
+                 "many-agent point mass: N planar agents, each with its own goal and exit",
+                 point_mass_options_help(),
+                 {"PointMass-n1", "PointMass-n5", "PointMass-n20", "PointMass-n100"},
+                 [](const std::string& id) { return id.rfind("PointMass-", 0) == 0; },
+                 [](const std::string& id, const EnvArgs& args) -> std::unique_ptr<Env> {
+                   return std::make_unique<PointMassEnv>(parse_point_mass(id, args));
                  }});
   return out;
 }

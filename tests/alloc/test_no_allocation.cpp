@@ -130,7 +130,8 @@ INSTANTIATE_TEST_SUITE_P(Presets, NoAllocationTest,
                                            Case{"Hopper-v4", "gadb", "", ""},
                                            Case{"Quadratic-m12-k3", "adfb", "", ""},
                                            Case{"Quadratic-m12-k3", "asdg", "true", ""},
-                                           Case{"Quadratic-m12-k3", "asdg", "true", "stein"}));
+                                           Case{"Quadratic-m12-k3", "asdg", "true", "stein"},
+                                           Case{"PointMass-n6:collision=1", "asdg", "true", ""}));
 
 // A learned partition: the partition learner's split runs once per
 // iteration and builds its partition on the heap; nothing in the step or
