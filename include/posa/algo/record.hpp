@@ -31,7 +31,7 @@ struct Recording {
   std::vector<Episode> episodes;
   int frames = 0;
   int stride = 1;
-  double fps = 0.0;  // of the video: 1 / (stride * dt)
+  double fps = 0.0;           // of the video: 1 / (stride * dt)
   double draw_seconds = 0.0;  // in the renderer (scene, GL, read back)
   double sink_seconds = 0.0;  // in the sink (the encoder's pipe)
 };
