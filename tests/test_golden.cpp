@@ -5,6 +5,7 @@
 
 #include <gtest/gtest.h>
 
+#include <fstream>
 #include <sstream>
 
 #include "cli_runner.hpp"
@@ -74,6 +75,13 @@ TEST_P(GoldenCheckpoint, OldCheckpointResumesToTheGoldenRows) {
   const fs::path dir = testing::fresh_dir("golden-ck-" + c.name);
   fs::create_directories(dir);
   fs::copy_file(saved, dir / "checkpoint.posa");
+  // A resume needs the log's rows up to the checkpoint: the golden ones.
+  {
+    std::ifstream golden(testing::golden_dir() / (c.name + ".csv"));
+    std::ofstream log(dir / "progress.csv");
+    std::string line;
+    for (int i = 0; i < 3 && std::getline(golden, line); ++i) log << line << '\n';
+  }
   const auto run = testing::run_cli("train --quiet --resume " + dir.string());
   ASSERT_EQ(run.exit_code, 0) << run.output;
   EXPECT_EQ(testing::compare_with_golden(dir / "progress.csv",

@@ -102,6 +102,7 @@ int run_train(TrainOptions& opt) {
   if (cfg.eval_every > 0)
     evaluator.emplace(cfg, algo::task_factory(cfg), run ? &*run : nullptr,
                       resuming ? trainer->iteration() : -1);
+  if (evaluator && resuming) evaluator->finish_cut_off(*trainer);
   const algo::StopOnSignals signals;
   algo::LoopHooks hooks;
   hooks.stop = [&evaluator] {

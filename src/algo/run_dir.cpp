@@ -7,6 +7,7 @@
 #include <sstream>
 
 #include "posa/algo/trainer.hpp"
+#include "posa/algo/training_eval.hpp"
 #include "posa/core/error.hpp"
 #include "posa/io/checkpoint.hpp"
 #include "posa/version.hpp"
@@ -98,6 +99,8 @@ RunDirectory RunDirectory::open(const fs::path& dir) {
 }
 
 void RunDirectory::start(const RunSpec& spec, long resume_after) {
+  // Every log checked before any file is written.
+  if (resume_after >= 0) check_logs(dir_, spec, resume_after);
   nlohmann::json j = spec;
   j["version"] = kVersion;
   const std::string text = j.dump(2) + "\n";
@@ -119,6 +122,12 @@ void RunDirectory::log(const IterationStats& stats) {
   const std::vector<std::string> row = progress_row(stats);
   progress_->write_row(row);
   if (tensorboard_) log_scalars(*tensorboard_, progress_columns(), row, stats.total_steps);
+}
+
+void check_logs(const fs::path& dir, const RunSpec& spec, long iteration) {
+  (void)io::resumable_rows(dir / "progress.csv", progress_columns(), iteration);
+  if (spec.eval_every > 0)
+    (void)io::resumable_rows(dir / "eval.csv", eval_columns(), iteration, spec.eval_every);
 }
 
 void log_scalars(io::EventWriter& writer, const std::vector<std::string>& columns,

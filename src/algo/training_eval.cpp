@@ -6,6 +6,7 @@
 #include <limits>
 #include <sstream>
 
+#include "posa/algo/saved_policy.hpp"
 #include "posa/core/error.hpp"
 #include "posa/io/checkpoint.hpp"
 
@@ -20,9 +21,12 @@ std::string text(double v) {
   return buf;
 }
 
-// The best mean of the rows of a resumed run's eval.csv that it keeps.
-double best_logged(const std::filesystem::path& path, long resume_after) {
-  double best = -std::numeric_limits<double>::infinity();
+}  // namespace
+
+// The best mean of the rows of a resumed run's eval.csv (those it keeps,
+// checked), its iteration, and the last row's.
+TrainingEvaluator::Logged TrainingEvaluator::read_logged(const std::filesystem::path& path) {
+  Logged logged;
   std::ifstream in(path);
   std::string line;
   std::getline(in, line);  // header
@@ -32,13 +36,14 @@ double best_logged(const std::filesystem::path& path, long resume_after) {
     std::getline(row, iteration, ',');
     std::getline(row, steps, ',');
     std::getline(row, mean, ',');
-    if (!iteration.empty() && std::stol(iteration) <= resume_after)
-      best = std::max(best, std::stod(mean));
+    logged.last = std::stol(iteration);
+    if (std::stod(mean) > logged.best) {
+      logged.best = std::stod(mean);
+      logged.best_at = logged.last;
+    }
   }
-  return best;
+  return logged;
 }
-
-}  // namespace
 
 std::vector<std::string> eval_columns() {
   return {"iteration",       "total_steps",     "eval_return_mean", "eval_return_std",
@@ -56,8 +61,13 @@ TrainingEvaluator::TrainingEvaluator(const RunSpec& spec, const env::EnvFactory&
   for (int t = 0; t < spec.threads; ++t) envs_.push_back(make_env());
   if (dir_ == nullptr) return;
   const auto path = dir_->path() / "eval.csv";
-  if (resume_after >= 0 && std::filesystem::exists(path)) best_ = best_logged(path, resume_after);
-  log_ = std::make_unique<io::ProgressLog>(path, eval_columns(), resume_after);
+  // The rows kept are checked first (an evaluation per eval_every
+  // iterations up to the checkpoint's), then read back.
+  log_ = std::make_unique<io::ProgressLog>(path, eval_columns(), resume_after, spec.eval_every);
+  if (resume_after >= 0) {
+    logged_ = read_logged(path);
+    best_ = logged_.best;
+  }
 }
 
 Evaluation TrainingEvaluator::evaluate(Trainer& trainer) {
@@ -106,6 +116,22 @@ std::optional<Evaluation> TrainingEvaluator::after_iteration(Trainer& trainer) {
   }
   reached_ = spec_.stop_at_return && e.mean >= *spec_.stop_at_return;
   return e;
+}
+
+void TrainingEvaluator::finish_cut_off(Trainer& trainer) {
+  if (dir_ == nullptr || logged_.last < 0) return;
+  const long k = trainer.iteration();
+  if (k > 0 && k % spec_.eval_every == 0 && logged_.last != k) {
+    (void)after_iteration(trainer);  // its row, and best.posa if it is the best
+    return;
+  }
+  if (logged_.best_at != k) return;
+  long saved = -1;
+  try {
+    saved = read_best_policy(dir_->path()).iteration;
+  } catch (const Error&) {  // missing or unreadable: written again
+  }
+  if (saved != k) trainer.checkpoint().write(dir_->path() / "best.posa");
 }
 
 }  // namespace posa::algo

@@ -3,7 +3,9 @@
 #include <fcntl.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <cerrno>
+#include <cstdlib>
 #include <cstring>
 #include <fstream>
 
@@ -16,6 +18,9 @@ namespace {
 constexpr char kMagic[8] = {'P', 'O', 'S', 'A', 'C', 'K', 'P', 'T'};
 constexpr std::size_t kHeaderSize = 8 + 4 + 8;
 constexpr std::size_t kTrailerSize = 8;
+
+// What a failed atomic write leaves: the file as it was.
+constexpr const char* kIntact = " (the file as it was is intact)";
 
 std::string errno_text() {
   return std::strerror(errno);
@@ -106,19 +111,36 @@ Checkpoint Checkpoint::read(const std::filesystem::path& path) {
   return decode(read_file(path), path.string());
 }
 
+bool injected_write_failure() {
+  static const long fail_at = [] {
+    const char* n = std::getenv("POSA_FAIL_WRITE");
+    return n != nullptr ? std::atol(n) : 0L;
+  }();
+  static std::atomic<long> writes{0};
+  return fail_at > 0 && ++writes == fail_at;
+}
+
 void write_file_atomic(const std::filesystem::path& path, const std::vector<std::uint8_t>& bytes) {
   const std::filesystem::path tmp = path.string() + ".tmp";
   const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
   POSA_REQUIRE(fd >= 0, "cannot write " + tmp.string() + ": " + errno_text());
+  // An injected failure writes half the bytes, then fails as a full disk would.
+  const bool inject = injected_write_failure();
+  const std::size_t end = inject ? bytes.size() / 2 : bytes.size();
   std::size_t done = 0;
-  while (done < bytes.size()) {
-    const ssize_t n = ::write(fd, bytes.data() + done, bytes.size() - done);
+  while (done < end || inject) {
+    ssize_t n = -1;
+    if (done < end) {
+      n = ::write(fd, bytes.data() + done, end - done);
+    } else {
+      errno = ENOSPC;
+    }
     if (n < 0 && errno == EINTR) continue;
     if (n <= 0) {
       const std::string err = errno_text();
       ::close(fd);
       ::unlink(tmp.c_str());
-      throw Error("cannot write " + tmp.string() + ": " + err);
+      throw Error("cannot write " + path.string() + ": " + err + kIntact);
     }
     done += static_cast<std::size_t>(n);
   }
@@ -128,7 +150,7 @@ void write_file_atomic(const std::filesystem::path& path, const std::vector<std:
   if (!synced || !closed) {
     const std::string err = synced ? errno_text() : sync_err;
     ::unlink(tmp.c_str());
-    throw Error("cannot write " + tmp.string() + ": " + err);
+    throw Error("cannot write " + path.string() + ": " + err + kIntact);
   }
   if (::rename(tmp.c_str(), path.c_str()) != 0) {
     const std::string err = errno_text();

@@ -48,7 +48,9 @@ class RunDirectory {
   [[nodiscard]] std::filesystem::path checkpoint_path() const { return dir_ / "checkpoint.posa"; }
 
   // Writes config.json and opens progress.csv: a fresh one, or (resuming
-  // after `resume_after` iterations) the rows up to that iteration kept.
+  // after `resume_after` iterations) the rows up to that iteration kept,
+  // once check_logs has found them all there (an Error before any file is
+  // written otherwise).
   void start(const RunSpec& spec, long resume_after);
   void log(const IterationStats& stats);
   void save(const io::Checkpoint& checkpoint) const;
@@ -65,6 +67,11 @@ class RunDirectory {
   std::unique_ptr<io::ProgressLog> progress_;
   std::unique_ptr<io::EventWriter> tensorboard_;
 };
+
+// Checks the logs of the run of `spec` in `dir` against its checkpoint at
+// `iteration`: progress.csv, and eval.csv when the run evaluates
+// (io::resumable_rows, whose Error names the file and the first bad row).
+void check_logs(const std::filesystem::path& dir, const RunSpec& spec, long iteration);
 
 // Every value of `row` (under `columns`) that is a finite number, as a
 // scalar of `writer` at `step`.

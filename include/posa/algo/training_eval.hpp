@@ -13,6 +13,7 @@
 // a row does not depend on the thread count. One process only: a
 // distributed run refuses eval_every.
 
+#include <limits>
 #include <memory>
 #include <optional>
 
@@ -41,14 +42,25 @@ class TrainingEvaluator {
   // Whether the last evaluation reached stop_at_return.
   [[nodiscard]] bool reached_target() const { return reached_; }
   [[nodiscard]] double best_mean() const { return best_; }
+  // Resuming, before the first iteration: the evaluation after the
+  // checkpoint's iteration that a crash cut off (its eval.csv row, or the
+  // best.posa of a best one), done now. The resumed trainer is in the
+  // state that was to be evaluated, so the row is the one that was lost.
+  void finish_cut_off(Trainer& trainer);
 
  private:
+  struct Logged {
+    double best = -std::numeric_limits<double>::infinity();
+    long best_at = -1, last = 0;  // iterations; last: -1 for a fresh run
+  };
+  static Logged read_logged(const std::filesystem::path& path);
   Evaluation evaluate(Trainer& trainer);
 
   RunSpec spec_;
   std::vector<std::unique_ptr<env::Env>> envs_;  // one per pool thread
   const RunDirectory* dir_;
   std::unique_ptr<io::ProgressLog> log_;
+  Logged logged_{.best = 0, .best_at = -1, .last = -1};
   double best_;
   bool reached_ = false;
 };

@@ -50,4 +50,10 @@ std::uint64_t fnv1a64(const std::uint8_t* data, std::size_t size);
 void write_file_atomic(const std::filesystem::path& path, const std::vector<std::uint8_t>& bytes);
 std::vector<std::uint8_t> read_file(const std::filesystem::path& path);
 
+// Fault injection, for the tests of what a full disk leaves behind: with
+// POSA_FAIL_WRITE=N in the environment, the N-th file write of the process
+// (counting write_file_atomic calls and log rows) is to fail part way, as
+// on a full disk (ENOSPC). Without the variable, never.
+bool injected_write_failure();
+
 }  // namespace posa::io
