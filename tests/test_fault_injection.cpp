@@ -194,5 +194,152 @@ TEST(FaultInjection, TruncatedAndEditedLogsStopTheResume) {
   }
 }
 
+TEST(FaultInjection, ResumeKeepsTheRunsSettingsAndExtendsOnlyItsLength) {
+  const fs::path d = fresh_dir("resume-settings");
+  fs::copy(clean_run(kRun), d, fs::copy_options::recursive);
+  const std::string config = read_text(d / "config.json");
+  const std::string resume = "train --resume " + d.string();
+  struct Case {
+    std::string args, needle;
+  };
+  for (const Case& c : {
+           Case{" --learning-rate 0.001",
+                "--learning-rate 0.001 differs from the run's config (0.0003): a resumed run "
+                "keeps its settings; only --steps, --threads, --checkpoint-every may change"},
+           Case{" --env Quadratic-m6-k2",
+                "--env Quadratic-m6-k2 differs from the run's config "
+                "(Quadratic-m4-k2)"},
+           Case{" --steps 2048 --epochs 3", "--epochs 3 differs from the run's config (2)"},
+           Case{" --out " + d.string() + "-other", "--out cannot be used with --resume"},
+           Case{" --overwrite", "--overwrite cannot be used with --resume"},
+           Case{" --steps 512", "steps (512) is fewer than the 1024 steps the run has done"},
+       }) {
+    const auto r = run_cli(resume + c.args);
+    EXPECT_EQ(r.exit_code, 1) << c.args << ": " << r.output;
+    EXPECT_NE(r.output.find(c.needle), std::string::npos) << c.args << ": " << r.output;
+    EXPECT_EQ(read_text(d / "config.json"), config) << c.args;
+  }
+  // The same values as the run's are no conflict; --steps and --threads
+  // are applied and recorded.
+  const auto before = rows_of(d / "progress.csv");
+  const auto r = run_cli(resume + " --learning-rate 0.0003 --epochs 2 --steps 1536 --threads 2");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const auto after = rows_of(d / "progress.csv");
+  ASSERT_EQ(after.size(), 7u);  // header and six iterations
+  EXPECT_TRUE(std::equal(before.begin(), before.end(), after.begin()));
+  std::ifstream in(d / "config.json");
+  const auto cfg = nlohmann::json::parse(in);
+  EXPECT_EQ(cfg["steps"], 1536);
+  EXPECT_EQ(cfg["threads"], 2);
+  EXPECT_EQ(algo::read_policy(d).iteration, 6);
+  fs::remove_all(d);
+}
+
+// Logs of a run that ended before its first checkpoint are not
+// overwritten without --overwrite.
+TEST(FaultInjection, LogsWithoutACheckpointAreKept) {
+  const fs::path d = fresh_dir("no-checkpoint");
+  fs::copy(clean_run(kRun), d, fs::copy_options::recursive);
+  fs::remove(d / "checkpoint.posa");
+  const std::string log = read_text(d / "progress.csv");
+  const auto r = run_cli(kRun + " --out " + d.string());
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_NE(r.output.find(d.string() +
+                          " already holds a run's config.json, progress.csv, eval.csv (without a "
+                          "checkpoint, so it cannot be resumed)"),
+            std::string::npos)
+      << r.output;
+  EXPECT_EQ(read_text(d / "progress.csv"), log);
+  EXPECT_EQ(run_cli(kRun + " --overwrite --out " + d.string()).exit_code, 0);
+  fs::remove_all(d);
+}
+
+// Ctrl-C is acknowledged at once; a second one stops at once, with the
+// last checkpoint intact and resumable.
+TEST(FaultInjection, SecondCtrlCStopsAtOnceWithTheCheckpointIntact) {
+  const fs::path d = fresh_dir("ctrl-c");
+  // Iterations of a few seconds.
+  const std::string train =
+      "train --env Hopper-v4 --envs 4 --threads 1 --steps-per-iteration 65536 --minibatches 8 "
+      "--epochs 2 --quiet --out " +
+      d.string();
+  const std::string out = d.string() + ".out";
+  const std::string script =
+      shell_quote(POSA_CLI_PATH) + " " + train + " > " + shell_quote(out) +
+      " 2>&1 & pid=$!; n=0; while [ $(cat " + shell_quote((d / "progress.csv").string()) +
+      " 2>/dev/null | wc -l) -lt 2 ] && [ $n -lt 6000 ]; do sleep 0.01; n=$((n+1)); done; "
+      "kill -INT $pid; sleep 0.3; grep -c 'stopping after this iteration' " +
+      shell_quote(out) + "; kill -0 $pid && echo running; kill -INT $pid; wait $pid; echo $?";
+  const auto r = run_shell("bash -c " + shell_quote(script));
+  EXPECT_EQ(r.output, "1\nrunning\n130\n") << r.output << read_text(out);
+  EXPECT_NE(read_text(out).find("posa: stopped at once; the last checkpoint is intact"),
+            std::string::npos)
+      << read_text(out);
+  const long iteration = algo::read_policy(d).iteration;
+  EXPECT_GE(iteration, 1);
+  EXPECT_NO_THROW(io::resumable_rows(d / "progress.csv", algo::progress_columns(), iteration));
+  fs::remove_all(d);
+  fs::remove(out);
+}
+
+// More threads than cores or than environments: trained, with a warning.
+TEST(FaultInjection, TooManyThreadsAreTrainedWithAWarning) {
+  const fs::path d = fresh_dir("threads");
+  const auto r = run_cli(
+      "train --env Quadratic-m4-k2 --envs 1 --threads 2 --steps-per-iteration 64 --minibatches 2 "
+      "--epochs 1 --steps 64 --quiet --out " +
+      d.string());
+  EXPECT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("posa train: warning: --threads 2 is more than --envs 1: the extra "
+                          "threads have no environment to step"),
+            std::string::npos)
+      << r.output;
+  const unsigned cores = std::thread::hardware_concurrency();
+  if (cores > 0 && cores < 256) {
+    const std::string n = std::to_string(cores + 1);
+    const auto many = run_cli("train --env Quadratic-m4-k2 --envs " + n + " --threads " + n +
+                              " --steps-per-iteration 64 --minibatches 2 --epochs 1 --steps 64 "
+                              "--quiet --overwrite --out " +
+                              d.string());
+    EXPECT_EQ(many.exit_code, 0) << many.output;
+    EXPECT_NE(many.output.find("--threads " + n + " is more than the " + std::to_string(cores) +
+                               " cores of this machine"),
+              std::string::npos)
+        << many.output;
+  }
+  fs::remove_all(d);
+}
+
+TEST(FaultInjection, InputsThatCannotBeHonouredAreRefusedByName) {
+  struct Case {
+    std::string args, needle;
+  };
+  const std::string small = "train --env Quadratic-m4-k2 --out " + fresh_dir("refused").string();
+  for (const Case& c : {
+           Case{"train --steps 99999999999999999999",
+                "steps: '99999999999999999999' is out of range: it must be at least 1 and at "
+                "most 9223372036854775807"},
+           Case{"train --envs 99999999999",
+                "envs: '99999999999' is out of range: it must lie "
+                "in [1, 4096]"},
+           Case{"train --steps-per-iteration 3000000000",
+                "it must be at least 1 and at most 2147483647"},
+           Case{"train --seed -1", "seed: '-1' is out of range: it must be at least 0"},
+           Case{"train --epochs ten", "epochs: 'ten' is not an integer"},
+           Case{"train --clip abc", "clip: 'abc' is not a number"},
+           Case{small + " --steps 9223372036854775807",
+                "steps (9223372036854775807) must be at most 9223372036854773759"},
+           Case{small + " --policy-hidden 1000000,1000000", "this configuration needs about"},
+           Case{small + " --estimator asdg --critic-replay 64 --steps-per-iteration 2000000000 "
+                        "--minibatches 1 --critic-minibatches 1",
+                "critic replay"},
+       }) {
+    const auto r = run_cli(c.args);
+    EXPECT_NE(r.exit_code, 0) << c.args;
+    EXPECT_NE(r.output.find(c.needle), std::string::npos) << c.args << "\n" << r.output;
+    EXPECT_LE(std::count(r.output.begin(), r.output.end(), '\n'), 2) << c.args << "\n" << r.output;
+  }
+}
+
 }  // namespace
 }  // namespace posa

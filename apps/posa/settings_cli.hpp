@@ -4,6 +4,9 @@
 // from the setting's declaration.
 
 #include <CLI/CLI.hpp>
+#include <functional>
+#include <set>
+#include <string>
 
 #include "posa/algo/spec.hpp"
 
@@ -11,7 +14,20 @@ namespace posa::cli {
 
 // Adds every setting of the table as an option of `sub` that parses into
 // `spec` (which must outlive the parse). A bad value is a parse error
-// naming the flag and the setting's rule.
-void add_run_settings(CLI::App* sub, algo::RunSpec& spec);
+// naming the flag and the setting's rule. `given`, when not null, gets
+// the name of every setting the command line (or its --config) sets.
+void add_run_settings(CLI::App* sub, algo::RunSpec& spec, std::set<std::string>* given = nullptr);
+
+// For posa train --resume: the change the `given` settings of `spec` make
+// to the run's own specification. Those that may change on resume are
+// applied; any other must equal the run's (an Error naming the flag and
+// the run's value otherwise), since a resumed run keeps its settings.
+std::function<void(algo::RunSpec&)> resume_changes(const algo::RunSpec& spec,
+                                                   const std::set<std::string>& given);
+
+// A one-line warning ("" when there is none) for more threads than help:
+// more than `cores`, or than the environments the threads step. Both
+// make training slower, not faster (docs/RESULTS.md, "Reliability").
+std::string threads_warning(const algo::RunSpec& spec, unsigned cores);
 
 }  // namespace posa::cli

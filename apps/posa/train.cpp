@@ -7,6 +7,8 @@
 #include <cstdio>
 #include <filesystem>
 #include <optional>
+#include <set>
+#include <thread>
 
 #include "commands.hpp"
 #include "posa/algo/loop.hpp"
@@ -29,6 +31,7 @@ struct TrainOptions {
   std::string resume;
   bool quiet = false;
   bool overwrite = false;
+  std::set<std::string> given;  // the settings the command line sets
 };
 
 void print_start(const algo::RunSpec& cfg, const fs::path& dir) {
@@ -85,9 +88,12 @@ int run_train(TrainOptions& opt) {
                                          : fs::path(opt.out);
   // The trainer first: a setting that cannot be honoured fails before an
   // --overwrite removes the run that is there.
-  std::unique_ptr<algo::Trainer> trainer = resuming
-                                               ? algo::resume_trainer(dir, comm)
-                                               : std::make_unique<algo::Trainer>(opt.config, &comm);
+  POSA_REQUIRE(!resuming || (opt.out.empty() && !opt.overwrite),
+               std::string(opt.out.empty() ? "--overwrite" : "--out") +
+                   " cannot be used with --resume: a resumed run continues in its own directory");
+  std::unique_ptr<algo::Trainer> trainer =
+      resuming ? algo::resume_trainer(dir, comm, nullptr, resume_changes(opt.config, opt.given))
+               : std::make_unique<algo::Trainer>(opt.config, &comm);
   std::optional<algo::RunDirectory> run;
   if (writer) {
     run.emplace(resuming ? algo::RunDirectory::open(dir)
@@ -97,6 +103,8 @@ int run_train(TrainOptions& opt) {
   const algo::RunSpec& cfg = trainer->spec();
   const bool quiet = opt.quiet || !writer;
   if (!quiet) print_start(cfg, dir);
+  const std::string threads = threads_warning(cfg, std::thread::hardware_concurrency());
+  if (writer && !threads.empty()) std::fprintf(stderr, "%s\n", threads.c_str());
   ProgressLine line{cfg, isatty(STDERR_FILENO) != 0 && !quiet};
   std::optional<algo::TrainingEvaluator> evaluator;
   if (cfg.eval_every > 0)
@@ -149,9 +157,11 @@ void register_train(CLI::App& app) {
   sub->add_option("--config",
                   "TOML/INI file of key = value lines, keys as the setting names "
                   "(learning_rate = 3e-4)");
-  add_run_settings(sub, opt->config);
+  add_run_settings(sub, opt->config, &opt->given);
   sub->add_option("--out", opt->out, "Run directory (default runs/<env>-<estimator>-s<seed>)");
-  sub->add_option("--resume", opt->resume, "Continue the run in this directory");
+  sub->add_option("--resume", opt->resume,
+                  "Continue the run in this directory (with its settings; --steps, --threads and "
+                  "--checkpoint-every may change)");
   sub->add_flag("--quiet", opt->quiet, "No progress output");
   sub->add_flag("--overwrite", opt->overwrite, "Replace a run already in --out");
   add_command(sub, [opt] { return run_train(*opt); });

@@ -1,5 +1,7 @@
 #include "posa/algo/loop.hpp"
 
+#include <unistd.h>
+
 #include <csignal>
 
 #include "posa/core/error.hpp"
@@ -11,8 +13,22 @@ namespace {
 std::atomic<bool> g_stop{false};
 std::atomic<bool> g_installed{false};
 
+// Async-signal-safe: an atomic, write(2) and _exit(2) only. Stopping at
+// once loses no saved state: every file of a run directory is replaced
+// atomically or appended by whole rows, and rows after the checkpoint are
+// dropped on resume.
 extern "C" void on_stop_signal(int) {
-  g_stop.store(true);
+  if (g_stop.exchange(true)) {
+    static const char now[] = "\nposa: stopped at once; the last checkpoint is intact\n";
+    const ssize_t n = write(STDERR_FILENO, now, sizeof now - 1);
+    (void)n;
+    _exit(130);
+  }
+  static const char ack[] =
+      "\nposa: stopping after this iteration (saved); Ctrl-C again to stop now without saving "
+      "this iteration\n";
+  const ssize_t n = write(STDERR_FILENO, ack, sizeof ack - 1);
+  (void)n;
 }
 
 using Handler = void (*)(int);

@@ -90,6 +90,13 @@ RunDirectory RunDirectory::create(const fs::path& dir, bool overwrite) {
                dir.string() +
                    " already holds a run: resume it, overwrite it or choose another "
                    "directory");
+  // A run that ended before its first checkpoint still has its logs.
+  std::string files;
+  for (const char* f : {"config.json", "progress.csv", "eval.csv"})
+    if (fs::exists(dir / f)) files += std::string(files.empty() ? "" : ", ") + f;
+  POSA_REQUIRE(files.empty(), dir.string() + " already holds a run's " + files +
+                                  " (without a checkpoint, so it cannot be resumed): overwrite "
+                                  "it or choose another directory");
   return run;
 }
 
@@ -145,7 +152,8 @@ void RunDirectory::save(const io::Checkpoint& checkpoint) const {
 }
 
 std::unique_ptr<Trainer> resume_trainer(const fs::path& dir, dist::Communicator& comm,
-                                        env::EnvFactory make_env) {
+                                        env::EnvFactory make_env,
+                                        const std::function<void(RunSpec&)>& amend) {
   std::vector<std::uint8_t> bytes;
   const fs::path ck = dir / "checkpoint.posa";
   if (comm.rank() == 0) {
@@ -154,7 +162,7 @@ std::unique_ptr<Trainer> resume_trainer(const fs::path& dir, dist::Communicator&
   }
   comm.broadcast_bytes(bytes);
   return Trainer::from_checkpoint(io::Checkpoint::decode(bytes, ck.string()), &comm,
-                                  std::move(make_env));
+                                  std::move(make_env), amend);
 }
 
 }  // namespace posa::algo

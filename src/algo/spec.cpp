@@ -62,6 +62,15 @@ Check range_below(double a, double b) {
   throw Error(std::string(name) + ": '" + std::string(text) + "' " + why);
 }
 
+// An integer too large (or small) for its setting's type; the setting
+// names its range (make_setting).
+struct OutOfRange : Error {
+  OutOfRange(std::string_view name, std::string_view text, std::string type_limits)
+      : Error(std::string(name) + ": '" + std::string(text) + "' is out of range"),
+        limits(std::move(type_limits)) {}
+  std::string limits;  // "at most 2147483647"
+};
+
 std::string trim(std::string_view s) {
   const auto b = s.find_first_not_of(" \t");
   if (b == std::string_view::npos) return "";
@@ -105,8 +114,14 @@ requires std::is_integral_v<T> &&(!std::is_same_v<T, bool>)struct Codec<T> {
   static std::string type() { return "integer"; }
   static T parse(std::string_view name, std::string_view text) {
     T v{};
+    if (std::is_unsigned_v<T> && text.starts_with('-') && text.size() > 1)
+      throw OutOfRange(name, text, "at least 0");
     const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), v);
-    if (ec == std::errc::result_out_of_range) bad_value(name, text, "is out of range");
+    if (ec == std::errc::result_out_of_range)
+      throw OutOfRange(name, text,
+                       text.starts_with('-')
+                           ? "at least " + std::to_string(std::numeric_limits<T>::min())
+                           : "at most " + std::to_string(std::numeric_limits<T>::max()));
     if (ec != std::errc() || end != text.data() + text.size())
       bad_value(name, text, "is not an integer");
     return v;
@@ -287,7 +302,20 @@ Setting make_setting(std::string_view name, std::string_view unit, Check check,
   s.repeatable = std::is_same_v<T, Strings>;
   s.text = [](const RunSpec& r) { return Codec<T>::format(r.*Field); };
   s.set = [name, check](RunSpec& r, std::string_view text) {
-    T v = Codec<T>::parse(name, text);
+    T v{};
+    try {
+      v = Codec<T>::parse(name, text);
+    } catch (const OutOfRange& e) {
+      // The setting's own range if it bounds this side, else the type's.
+      const bool large = e.limits.starts_with("at most");
+      std::string rule = "be " + e.limits;
+      if (large ? check.hi != kInf : check.lo != -kInf) {
+        rule = check.describe();
+      } else if (large && check.lo != -kInf) {
+        rule = check.describe() + " and " + e.limits;
+      }
+      bad_value(name, text, "is out of range: it must " + rule);
+    }
     check_value(name, v, check);
     if constexpr (std::is_same_v<T, Strings>) {
       (r.*Field).insert((r.*Field).end(), v.begin(), v.end());
@@ -352,6 +380,10 @@ void set_setting(RunSpec& spec, std::string_view name, std::string_view text) {
   s->set(spec, text);
 }
 
+bool may_change_on_resume(std::string_view name) {
+  return name == "steps" || name == "threads" || name == "checkpoint_every";
+}
+
 long RunSpec::num_iterations() const {
   const long per = global_batch_size();
   return steps / per + (steps % per != 0 ? 1 : 0);
@@ -370,6 +402,13 @@ void RunSpec::validate() const {
   POSA_REQUIRE(static_cast<long>(steps_per_iteration) >= static_cast<long>(envs) * ranks,
                "steps_per_iteration (" + std::to_string(steps_per_iteration) +
                    ") must be at least " + envs_text);
+  // The step count after the last iteration (rounded up to whole
+  // iterations) must fit its type too.
+  const long most_steps = std::numeric_limits<long>::max() - global_batch_size();
+  POSA_REQUIRE(steps <= most_steps, "steps (" + std::to_string(steps) + ") must be at most " +
+                                        std::to_string(most_steps) +
+                                        " with this steps_per_iteration, so that the step count "
+                                        "after the last iteration fits in 64 bits");
   POSA_REQUIRE(minibatches <= batch_size(), "minibatches (" + std::to_string(minibatches) +
                                                 ") must be at most the batch of each process (" +
                                                 std::to_string(batch_size()) + ")");

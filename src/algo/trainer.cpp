@@ -1,7 +1,10 @@
 #include "posa/algo/trainer.hpp"
 
+#include <unistd.h>
+
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <nlohmann/json.hpp>
 
 #include "posa/algo/saved_policy.hpp"
@@ -47,6 +50,42 @@ estimator::EstimatorSpec estimator_of(const RunSpec& spec, Index act_dim) {
                                       spec.covariance, static_cast<int>(act_dim));
 }
 
+// Parameters of a dense network in -> hidden... -> out, and its hidden units.
+double layer_params(double in, const Sizes& hidden, double out) {
+  double params = 0;
+  for (const long h : hidden) {
+    params += (in + 1) * static_cast<double>(h);
+    in = static_cast<double>(h);
+  }
+  return params + (in + 1) * out;
+}
+double units(const Sizes& hidden) {
+  double n = 0;
+  for (const long h : hidden) n += static_cast<double>(h);
+  return n;
+}
+
+std::string gigabytes(double bytes) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.1f GB", bytes / 1e9);
+  return buf;
+}
+
+// The specification, once its run is known to fit in this machine's memory.
+const RunSpec& fits_memory(const RunSpec& spec, const env::VecEnv& envs) {
+  const MemoryEstimate m =
+      estimate_memory(spec, estimator_of(spec, envs.act_dim()), envs.obs_dim(), envs.act_dim());
+  const double physical =
+      static_cast<double>(sysconf(_SC_PHYS_PAGES)) * static_cast<double>(sysconf(_SC_PAGESIZE));
+  POSA_REQUIRE(physical <= 0 || m.total() <= physical,
+               "this configuration needs about " + gigabytes(m.total()) + " of memory (rollout " +
+                   gigabytes(m.rollout) + ", networks " + gigabytes(m.networks) + ", activations " +
+                   gigabytes(m.activations) + ", critic replay " + gigabytes(m.replay) +
+                   ") but this machine has " + gigabytes(physical) +
+                   ": make steps_per_iteration, the hidden layers or critic_replay smaller");
+  return spec;
+}
+
 TrainState first_state(const RunSpec& spec, const estimator::EstimatorSpec& e,
                        const env::VecEnv& envs, int rank) {
   const int m = static_cast<int>(envs.act_dim());
@@ -65,6 +104,32 @@ void episode_stats(const RolloutBuffer& b, IterationStats& stats) {
 
 }  // namespace
 
+MemoryEstimate estimate_memory(const RunSpec& spec, const estimator::EstimatorSpec& estimator,
+                               Index obs_dim, Index act_dim) {
+  const double o = static_cast<double>(obs_dim), a = static_cast<double>(act_dim);
+  const double batch = static_cast<double>(spec.steps_per_iteration) / spec.ranks;
+  const double minibatch = batch / spec.minibatches;
+  const bool critic = estimator.needs_critic();
+  MemoryEstimate m;
+  // Per sample: floats (observation, six of the action's size, four
+  // scalars), five doubles, two flags and the permutation's index.
+  m.rollout = batch * (4 * (o + 6 * a + 4) + 5 * 8 + 2 + 8);
+  const double policy = layer_params(o, spec.policy_hidden, a) + a * a;
+  const double value = layer_params(o, spec.value_hidden, 1);
+  const double critic_params = critic ? layer_params(o, spec.critic_hidden, 1) +
+                                            layer_params(o + a, spec.critic_hidden, 1) +
+                                            static_cast<double>(spec.critic_fm) * (o + a + 1)
+                                      : 0;
+  // Parameters, gradient, two Adam moments and two half-minibatch gradients.
+  m.networks = 4 * 6 * (policy + value + critic_params);
+  // Forward and backward values of every hidden unit of a minibatch.
+  m.activations =
+      4 * 4 * minibatch * (units(spec.policy_hidden) + units(spec.value_hidden)) +
+      (critic ? 4 * 4 * 2 * batch / spec.critic_minibatches * units(spec.critic_hidden) : 0);
+  m.replay = critic ? 4 * spec.critic_replay * batch * (o + a + 1) : 0;
+  return m;
+}
+
 Trainer::Trainer(RunSpec spec, dist::Communicator* comm)
     : Trainer(validated(std::move(spec), *or_single(comm)), nullptr, or_single(comm), 0) {}
 
@@ -76,7 +141,7 @@ Trainer::Trainer(RunSpec&& spec, env::EnvFactory&& make_env, dist::Communicator*
     : comm_(comm),
       envs_(make_env ? std::move(make_env) : task_factory(spec), spec.envs, spec.threads, spec.seed,
             static_cast<std::uint64_t>(comm_->rank()) * static_cast<std::uint64_t>(spec.envs)),
-      spec_(resolved(std::move(spec), envs_)),
+      spec_(fits_memory(resolved(std::move(spec), envs_), envs_)),
       estimator_(estimator_of(spec_, envs_.act_dim())),
       state_(first_state(spec_, estimator_, envs_, comm_->rank())),
       buffer_(make_rollout_buffer(spec_, envs_.obs_dim(), envs_.act_dim(),
@@ -179,11 +244,28 @@ void Trainer::load(const io::Checkpoint& ck) {
   return_sync_.agree(state_.reward_scaler.stats());
 }
 
+namespace {
+
+// The run's specification as `amend` changes it, only where it may.
+RunSpec amended(const RunSpec& run, const std::function<void(RunSpec&)>& amend) {
+  RunSpec spec = run;
+  if (!amend) return spec;
+  amend(spec);
+  for (const Setting& s : settings())
+    POSA_REQUIRE(may_change_on_resume(s.name) || s.text(spec) == s.text(run),
+                 std::string(s.name) + " differs from the run's config (" + s.text(run) +
+                     "): a resumed run keeps its settings");
+  return spec;
+}
+
+}  // namespace
+
 std::unique_ptr<Trainer> Trainer::from_checkpoint(const io::Checkpoint& ck,
                                                   dist::Communicator* comm,
-                                                  env::EnvFactory make_env) {
+                                                  env::EnvFactory make_env,
+                                                  const std::function<void(RunSpec&)>& amend) {
   comm = or_single(comm);
-  const RunSpec spec = read_spec(ck);
+  const RunSpec spec = amended(read_spec(ck), amend);
   POSA_REQUIRE(spec.ranks == comm->size(),
                "the checkpoint is of a run on " + std::to_string(spec.ranks) +
                    (spec.ranks == 1 ? " process" : " ranks") + "; resume it with " +
@@ -194,6 +276,9 @@ std::unique_ptr<Trainer> Trainer::from_checkpoint(const io::Checkpoint& ck,
                                       : std::to_string(comm->size()) + " ranks"));
   auto t = std::make_unique<Trainer>(spec, std::move(make_env), comm);
   t->load(ck);
+  POSA_REQUIRE(t->total_steps() <= t->spec().steps,
+               "steps (" + std::to_string(t->spec().steps) + ") is fewer than the " +
+                   std::to_string(t->total_steps()) + " steps the run has done");
   return t;
 }
 

@@ -17,7 +17,9 @@ namespace posa::algo {
 
 // SIGINT and SIGTERM, while an object of this class lives, ask the loop to
 // stop at the end of the iteration (and save) instead of killing the
-// process. One at a time.
+// process; the first is acknowledged on stderr at once, since an
+// iteration can take a while. A second one ends the process at once
+// (exit status 130) with the last checkpoint as it was. One at a time.
 class StopOnSignals {
  public:
   StopOnSignals();

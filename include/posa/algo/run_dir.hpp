@@ -6,6 +6,7 @@
 // need no shared file system.
 
 #include <filesystem>
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -36,8 +37,9 @@ std::filesystem::path default_run_dir(const RunSpec& spec);
 
 class RunDirectory {
  public:
-  // A new run: an Error if `dir` holds one (a checkpoint), unless
-  // `overwrite`, which removes the run's files first. Both take the
+  // A new run: an Error if `dir` holds one (a checkpoint, or the logs of
+  // a run that ended before its first), unless `overwrite`, which removes
+  // the run's files first. Both take the
   // directory's lock (io::DirectoryLock) for the object's lifetime, first:
   // a second writer, even one overwriting, fails before touching a file.
   static RunDirectory create(const std::filesystem::path& dir, bool overwrite);
@@ -80,8 +82,10 @@ void log_scalars(io::EventWriter& writer, const std::vector<std::string>& column
 
 // The trainer of the run saved in `dir`: rank 0 reads its checkpoint and
 // broadcasts it (a collective; every rank passes the same dir). With
-// `make_env`, the environments are made by it (as the run's were).
+// `make_env`, the environments are made by it (as the run's were);
+// `amend` as for Trainer::from_checkpoint.
 std::unique_ptr<Trainer> resume_trainer(const std::filesystem::path& dir, dist::Communicator& comm,
-                                        env::EnvFactory make_env = nullptr);
+                                        env::EnvFactory make_env = nullptr,
+                                        const std::function<void(RunSpec&)>& amend = nullptr);
 
 }  // namespace posa::algo

@@ -187,6 +187,13 @@ const Setting* find_setting(std::string_view name);
 // Sets `name` from text; an Error for an unknown name or a bad value.
 void set_setting(RunSpec& spec, std::string_view name, std::string_view text);
 
+// Whether a setting may differ when a run is resumed: how long it runs
+// (steps, to extend it or end it sooner), how fast (threads) and how often
+// it saves (checkpoint_every). Every other setting is the run's: its
+// checkpoint holds state shaped by them, and its logs were made under
+// them.
+bool may_change_on_resume(std::string_view name);
+
 // The config.json of a run: every setting, ranks, "format" (2) and the
 // posa version. from_json reads it back, and also the configurations of
 // format 1 (before this table: total_steps, num_envs, env_args, "" for

@@ -5,6 +5,7 @@
 // VecEnv with batched policy inference; every buffer is sized once, so
 // neither the step loop nor the minibatch loop allocates.
 
+#include <functional>
 #include <memory>
 
 #include "posa/algo/rollout.hpp"
@@ -24,6 +25,19 @@ class Checkpoint;
 }
 
 namespace posa::algo {
+
+// The memory a run of the (resolved) specification `spec` needs on a task
+// of these dimensions, roughly: its rollout buffers, its networks with
+// gradients and Adam moments, its minibatch activations and the critic's
+// replay. In doubles, so that no product of sizes overflows. A Trainer
+// refuses a specification needing more than the machine's physical
+// memory, naming the estimate, before it allocates any of it.
+struct MemoryEstimate {
+  double rollout = 0, networks = 0, activations = 0, replay = 0;  // bytes
+  [[nodiscard]] double total() const { return rollout + networks + activations + replay; }
+};
+MemoryEstimate estimate_memory(const RunSpec& spec, const estimator::EstimatorSpec& estimator,
+                               Index obs_dim, Index act_dim);
 
 // In a distributed run every rank constructs a Trainer with the same
 // specification and the same communicator and calls iterate() and
@@ -49,9 +63,12 @@ class Trainer {
   // Continues the run saved in `checkpoint`, on as many ranks as wrote it
   // (an Error otherwise); every rank passes the same checkpoint.
   // With `make_env`, the environments are made by it (as the run was).
-  static std::unique_ptr<Trainer> from_checkpoint(const io::Checkpoint& checkpoint,
-                                                  dist::Communicator* comm = nullptr,
-                                                  env::EnvFactory make_env = nullptr);
+  // `amend`, when given, changes the run's specification first; only the
+  // settings that may_change_on_resume may differ (an Error naming another
+  // one), and steps may not fall below the steps already done.
+  static std::unique_ptr<Trainer> from_checkpoint(
+      const io::Checkpoint& checkpoint, dist::Communicator* comm = nullptr,
+      env::EnvFactory make_env = nullptr, const std::function<void(RunSpec&)>& amend = nullptr);
 
   [[nodiscard]] const RunSpec& spec() const { return spec_; }
   [[nodiscard]] const estimator::EstimatorSpec& estimator() const { return estimator_; }
