@@ -179,11 +179,16 @@ TEST(CliCompare, ChecksEverySettingOfAnExistingRun) {
       if (s.name == own) goto next;
     {
       const auto [value, other] = arm_and_other(s);
-      const std::string arm = "ppo:" + std::string(s.name) + "=" + value;
+      // An arm must be a run that can start (compare checks it first):
+      // a return target needs evaluations.
+      const bool needs_eval = s.name == "stop_at_return";
+      const std::string arm =
+          "ppo:" + std::string(s.name) + "=" + value + (needs_eval ? ":eval_every=1" : "");
       algo::RunSpec run;
       run.env = "Quadratic-m4-k2";
       run.seed = 2;
       run.steps = 2048;
+      if (needs_eval) run.eval_every = 1;
       s.set(run, other);
       std::string dir_name = arm;
       for (char& c : dir_name) c = c == ':' ? '_' : c == '=' ? '-' : c;
@@ -232,6 +237,15 @@ TEST(CliCompare, BadInputGetsOneClearLine) {
       {"compare --env Quadratic-m4-k2 --steps 100 --out " + d.string() +
            " --train-config /nonexistent.toml",
        "/nonexistent.toml"},
+      {"compare --env Quadratic-m4-k2 --seeds 1,2,1 --steps 100 --out " + d.string(),
+       "--seeds: 1 is listed twice"},
+      {"compare --env Quadratic-m4-k2 --estimators ppo,ppo:clip=0.2 --steps 100 --out " +
+           d.string(),
+       "--estimators: 'ppo' and 'ppo:clip=0.2' are the same run (the same settings)"},
+      // Every arm is checked as its run will be before any run starts.
+      {"compare --env Quadratic-m4-k2 --estimators ppo,asdg:minibatches=5000 --steps 100 --out " +
+           d.string(),
+       "--estimators 'asdg:minibatches=5000': minibatches (5000) must be at most the batch"},
       {"plot " + d.string() + "-missing -o x.png", "not a directory"},
   };
   for (const auto& [args, needle] : cases) {
@@ -239,6 +253,25 @@ TEST(CliCompare, BadInputGetsOneClearLine) {
     EXPECT_NE(r.exit_code, 0) << args;
     EXPECT_NE(r.output.find(needle), std::string::npos) << args << "\n" << r.output;
   }
+  EXPECT_FALSE(fs::exists(d / "ppo")) << "a run started before every arm was checked";
+}
+
+// A plot that fails (here: no gnuplot on the PATH) leaves the summary
+// complete and no curves.png, empty or partial.
+TEST(CliCompare, AFailingPlotKeepsTheSummaryAndLeavesNoPng) {
+  const fs::path d = fresh_dir("compare-noplot");
+  const auto r = run_cli(
+      "compare --env Quadratic-m4-k2 --estimators ppo --seeds 1 --steps 2048 --out " + d.string(),
+      "PATH=/nonexistent");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("posa compare: warning: no curves.png: gnuplot not found"),
+            std::string::npos)
+      << r.output;
+  EXPECT_TRUE(fs::exists(d / "summary.json"));
+  for (const auto& entry : fs::directory_iterator(d))
+    EXPECT_EQ(entry.path().filename().string().find("png"), std::string::npos) << entry.path();
+  EXPECT_FALSE(fs::exists(d / "curves.png"));
+  fs::remove_all(d);
 }
 
 }  // namespace

@@ -138,6 +138,67 @@ TEST(FaultInjection, KillDashNineOfTrainAtRandomPointsThenRerun) {
   }
 }
 
+// kill -9 of compare: its runs get SIGTERM (a parent-death signal) and
+// save; an immediate rerun waits for them and completes every run.
+TEST(FaultInjection, KillDashNineOfCompareThenRerun) {
+  const fs::path d = fresh_dir("compare-kill");
+  fs::create_directories(d);
+  std::ofstream(d / "run.toml") << "envs = 2\nsteps-per-iteration = 256\nminibatches = 4\n"
+                                   "epochs = 8\n";
+  const std::string args =
+      "compare --env Quadratic-m4-k2 --estimators ppo --seeds 1,2 --steps "
+      "10240 --jobs 2 --train-config " +
+      (d / "run.toml").string() + " --out " + (d / "cmp").string();
+  const fs::path seed1 = d / "cmp" / "ppo" / "seed1";
+  const std::string script = shell_quote(POSA_CLI_PATH) + " " + args +
+                             " & pid=$!; n=0; while [ $(cat " +
+                             shell_quote((seed1 / "progress.csv").string()) +
+                             " 2>/dev/null | wc -l) -lt 4 ] && [ $n -lt 1200 ]; do sleep 0.01; "
+                             "n=$((n+1)); done; kill -9 $pid; wait $pid";
+  run_shell("bash -c " + shell_quote(script));
+  const auto again = run_cli(args);
+  ASSERT_EQ(again.exit_code, 0) << again.output;
+  // The orphaned run was told to stop, and did, before the rerun took it on.
+  EXPECT_NE(read_text(seed1 / "train.log").find("posa: stopping after this iteration"),
+            std::string::npos)
+      << read_text(seed1 / "train.log");
+  for (const char* seed : {"seed1", "seed2"}) {
+    const fs::path run = d / "cmp" / "ppo" / seed;
+    EXPECT_EQ(rows_of(run / "progress.csv").size(), 41u) << seed;
+    EXPECT_NO_THROW(io::resumable_rows(run / "progress.csv", algo::progress_columns(), 40));
+    EXPECT_EQ(io::DirectoryLock::holder(run), "") << seed;
+  }
+  EXPECT_TRUE(fs::exists(d / "cmp" / "summary.json"));
+  fs::remove_all(d);
+}
+
+TEST(FaultInjection, ConcurrentWritersOneWinsTheOtherIsTold) {
+  const fs::path d = fresh_dir("concurrent");
+  const std::string train = kLong + " --out " + d.string();
+  auto first = std::async(std::launch::async, [&] { return run_cli(train); });
+  auto second = std::async(std::launch::async, [&] { return run_cli(train); });
+  const auto a = first.get(), b = second.get();
+  const auto& loser = a.exit_code == 0 ? b : a;
+  EXPECT_EQ(std::min(a.exit_code, b.exit_code), 0) << a.output << b.output;
+  EXPECT_EQ(loser.exit_code, 1) << loser.output;
+  EXPECT_NE(loser.output.find("is being written by process"), std::string::npos) << loser.output;
+  expect_same_run(d, clean_run(kLong), "the winner's run");
+
+  // Two compares into one directory: the second is refused at once.
+  const std::string cmp =
+      "compare --env Quadratic-m4-k2 --estimators ppo --seeds 1 --steps 20480 "
+      "--out " +
+      (d / "cmp").string();
+  auto c1 = std::async(std::launch::async, [&] { return run_cli(cmp); });
+  auto c2 = std::async(std::launch::async, [&] { return run_cli(cmp); });
+  const auto x = c1.get(), y = c2.get();
+  EXPECT_EQ(std::min(x.exit_code, y.exit_code), 0) << x.output << y.output;
+  const auto& refused = x.exit_code == 0 ? y : x;
+  EXPECT_NE(refused.output.find(d.string() + "/cmp is being written by process"), std::string::npos)
+      << refused.output;
+  fs::remove_all(d);
+}
+
 // A log that lost or garbled a row the checkpoint covers stops the resume
 // with the file and the first bad row, and no file is changed.
 TEST(FaultInjection, TruncatedAndEditedLogsStopTheResume) {
@@ -258,9 +319,10 @@ TEST(FaultInjection, LogsWithoutACheckpointAreKept) {
 // last checkpoint intact and resumable.
 TEST(FaultInjection, SecondCtrlCStopsAtOnceWithTheCheckpointIntact) {
   const fs::path d = fresh_dir("ctrl-c");
-  // Iterations of a few seconds.
+  // Iterations of a few seconds; the first Ctrl-C comes a second into the
+  // second one (past the first's checkpoint, where a stop is taken at once).
   const std::string train =
-      "train --env Hopper-v4 --envs 4 --threads 1 --steps-per-iteration 65536 --minibatches 8 "
+      "train --env Hopper-v4 --envs 4 --threads 1 --steps-per-iteration 32768 --minibatches 8 "
       "--epochs 2 --quiet --out " +
       d.string();
   const std::string out = d.string() + ".out";
@@ -268,7 +330,7 @@ TEST(FaultInjection, SecondCtrlCStopsAtOnceWithTheCheckpointIntact) {
       shell_quote(POSA_CLI_PATH) + " " + train + " > " + shell_quote(out) +
       " 2>&1 & pid=$!; n=0; while [ $(cat " + shell_quote((d / "progress.csv").string()) +
       " 2>/dev/null | wc -l) -lt 2 ] && [ $n -lt 6000 ]; do sleep 0.01; n=$((n+1)); done; "
-      "kill -INT $pid; sleep 0.3; grep -c 'stopping after this iteration' " +
+      "sleep 1; kill -INT $pid; sleep 0.3; grep -c 'stopping after this iteration' " +
       shell_quote(out) + "; kill -0 $pid && echo running; kill -INT $pid; wait $pid; echo $?";
   const auto r = run_shell("bash -c " + shell_quote(script));
   EXPECT_EQ(r.output, "1\nrunning\n130\n") << r.output << read_text(out);

@@ -6,12 +6,14 @@
 // terminal and DIR/curves.png.
 
 #include <fcntl.h>
+#include <sys/prctl.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
 #include <atomic>
 #include <cerrno>
+#include <chrono>
 #include <cmath>
 #include <csignal>
 #include <cstdio>
@@ -19,26 +21,42 @@
 #include <fstream>
 #include <map>
 #include <nlohmann/json.hpp>
+#include <set>
 #include <thread>
 
 #include "commands.hpp"
 #include "plot.hpp"
+#include "posa/algo/run_dir.hpp"
 #include "posa/algo/saved_policy.hpp"
 #include "posa/algo/spec.hpp"
 #include "posa/algo/task.hpp"
+#include "posa/algo/trainer.hpp"
+#include "posa/algo/training_eval.hpp"
 #include "posa/analysis/runs.hpp"
 #include "posa/core/error.hpp"
 #include "posa/env/registry.hpp"
 #include "posa/io/checkpoint.hpp"
+#include "posa/io/dir_lock.hpp"
+#include "posa/io/progress_log.hpp"
 
 namespace posa::cli {
 namespace {
 
 namespace fs = std::filesystem;
 
-std::atomic<bool> g_stop{false};
+// SIGINT/SIGTERM received: the first asks the runs to stop after their
+// iteration, the second to stop now (each forwarded to them).
+std::atomic<int> g_signals{0};
 extern "C" void on_compare_signal(int) {
-  g_stop.store(true);
+  static const char ack[] =
+      "\nposa compare: stopping the runs after their iteration; Ctrl-C again to stop them now\n";
+  if (g_signals.fetch_add(1) == 0) {
+    const ssize_t n = write(STDERR_FILENO, ack, sizeof ack - 1);
+    (void)n;
+  }
+}
+bool stopping() {
+  return g_signals.load() > 0;
 }
 
 struct CompareOptions {
@@ -156,10 +174,9 @@ std::string differences(const algo::RunSpec& run, const algo::RunSpec& intended)
 
 enum class RunState { kComplete, kResumable, kFresh };
 
-// Whether the run in p.dir is complete, can be resumed, or must start; an
-// Error if the directory holds a run of something else.
-RunState inspect(const Pair& p, const CompareOptions& opt) {
-  if (!fs::exists(p.dir / "config.json")) return RunState::kFresh;
+// The run config.json in p.dir describes; an Error if it is not a posa
+// run's, or is of another run than this compare's.
+algo::RunSpec existing_spec(const Pair& p, const CompareOptions& opt) {
   std::ifstream in(p.dir / "config.json");
   // config.json is written atomically: one that does not read is not a
   // posa run of this version, and is not overwritten.
@@ -181,23 +198,32 @@ RunState inspect(const Pair& p, const CompareOptions& opt) {
                                     std::to_string(c.seed) + " / " + std::to_string(c.steps) +
                                     " steps" + differs +
                                     ", not of this compare; use another --out");
-  long rows = 0;
-  if (fs::exists(p.dir / "progress.csv"))
-    rows = static_cast<long>(analysis::read_progress(p.dir).rows());
-  if (rows >= c.num_iterations()) return RunState::kComplete;
-  if (!fs::exists(p.dir / "checkpoint.posa")) return RunState::kFresh;
-  // Resumable only if the log holds every row up to the checkpoint (a log
-  // that lost rows the checkpoint covers cannot be completed: start over).
+  return c;
+}
+
+// Whether the run in p.dir is complete, can be resumed, or must start
+// (again); `why` says why a run there starts again. A run is resumed or
+// counted complete only if its checkpoint reads and its logs hold every
+// row up to the checkpoint (the checks of posa train --resume), so that
+// the summary reads whole curves.
+RunState inspect(const Pair& p, const CompareOptions& opt, std::string& why) {
+  if (!fs::exists(p.dir / "config.json")) return RunState::kFresh;
+  const algo::RunSpec c = existing_spec(p, opt);
   try {
     const long iteration = algo::read_policy(p.dir).iteration;
-    return iteration <= rows ? RunState::kResumable : RunState::kFresh;
-  } catch (const std::exception&) {
+    algo::check_logs(p.dir, c, iteration);
+    return iteration >= c.num_iterations() ? RunState::kComplete : RunState::kResumable;
+  } catch (const std::exception& e) {
+    why = e.what();
     return RunState::kFresh;
   }
 }
 
 std::vector<std::string> train_args(const Pair& p, const CompareOptions& opt, RunState state) {
-  if (state == RunState::kResumable) return {"train", "--resume", p.dir.string(), "--quiet"};
+  // A resumed run keeps its settings; its thread count is this compare's.
+  if (state == RunState::kResumable)
+    return {"train",  "--resume", p.dir.string(), "--threads", std::to_string(opt.threads),
+            "--quiet"};
   std::vector<std::string> a{"train",
                              "--env",
                              opt.env,
@@ -233,11 +259,19 @@ std::vector<std::string> train_args(const Pair& p, const CompareOptions& opt, Ru
 }
 
 // Starts `posa train` with args, its output into log; returns the pid.
+// The run is in a process group of its own, so that a Ctrl-C on the
+// terminal reaches compare alone, which forwards it (once per Ctrl-C); and
+// it gets SIGTERM (stop after the iteration, saved) when compare dies, so
+// that no run outlives it, however it ends.
 pid_t launch(const std::vector<std::string>& args, const fs::path& log) {
   fs::create_directories(log.parent_path());
+  const pid_t parent = getpid();
   const pid_t pid = fork();
   POSA_REQUIRE(pid >= 0, "cannot start a training process (fork failed)");
   if (pid == 0) {
+    setpgid(0, 0);
+    // A parent that died before prctl took effect sends no signal: check.
+    if (prctl(PR_SET_PDEATHSIG, SIGTERM) != 0 || getppid() != parent) _exit(1);
     const int fd = open(log.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
     if (fd >= 0) {
       dup2(fd, STDOUT_FILENO);
@@ -323,64 +357,65 @@ nlohmann::ordered_json summarize(const CompareOptions& opt, const std::vector<Pa
           {"estimators", estimators}};
 }
 
-int run_compare(const CompareOptions& opt) {
-  {
-    algo::RunSpec task;
-    task.env = opt.env;
-    task.env_arg = opt.env_args;
-    task.env_plugin = opt.env_plugins;
-    algo::make_task(task);  // a bad id, option or plugin fails before anything starts
-  }
-  POSA_REQUIRE(opt.steps > 0, "--steps must be positive");
-  POSA_REQUIRE(!opt.estimators.empty() && !opt.seeds.empty(),
-               "--estimators and --seeds need at least one value each");
+// Every arm's run, checked as posa train will check it (each setting,
+// their combination, the task, the estimator on it, the memory it needs)
+// before any run starts; two arms that are the same run are refused.
+std::vector<Arm> checked_arms(const CompareOptions& opt) {
   std::vector<Arm> arms;
+  std::vector<std::string> specs;
   for (const auto& e : opt.estimators) {
-    arms.push_back(parse_arm(e));
+    const Arm& arm = arms.emplace_back(parse_arm(e));
     for (std::size_t i = 0; i + 1 < arms.size(); ++i)
-      POSA_REQUIRE(arms[i].dir_name != arms.back().dir_name,
-                   "--estimators: '" + e + "' is listed twice");
-  }
-  if (!opt.train_config.empty())
-    POSA_REQUIRE(fs::exists(opt.train_config),
-                 "--train-config " + opt.train_config + ": no such file");
-  const fs::path out = opt.out;
-  fs::create_directories(out);
-
-  std::vector<Pair> pairs;
-  for (const auto& arm : arms)
-    for (auto s : opt.seeds)
-      pairs.push_back({arm, s, out / arm.dir_name / ("seed" + std::to_string(s))});
-  std::vector<std::pair<Pair, RunState>> todo;
-  int complete = 0;
-  for (const auto& p : pairs) {
-    const RunState st = inspect(p, opt);
-    if (st == RunState::kComplete) {
-      ++complete;
-    } else {
-      todo.emplace_back(p, st);
+      POSA_REQUIRE(arms[i].dir_name != arm.dir_name, "--estimators: '" + e + "' is listed twice");
+    algo::RunSpec spec;
+    try {
+      spec = intended_spec({arm, opt.seeds.front(), {}}, opt);
+      spec.threads = opt.threads;
+      const algo::Trainer trainer(spec);
+      specs.push_back(nlohmann::json(trainer.spec()).dump());
+    } catch (const Error& err) {
+      throw Error("--estimators '" + e + "': " + err.what());
     }
+    for (std::size_t i = 0; i + 1 < arms.size(); ++i)
+      POSA_REQUIRE(specs[i] != specs.back(), "--estimators: '" + arms[i].label + "' and '" + e +
+                                                 "' are the same run (the same settings)");
   }
-  const int cores = std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
-  const int jobs = opt.jobs > 0 ? opt.jobs : std::max(1, cores / opt.threads);
-  std::fprintf(stderr,
-               "posa compare: %s, %zu runs (%d complete, %zu to run), %d at a time, %d thread%s "
-               "each -> %s\n",
-               opt.env.c_str(), pairs.size(), complete, todo.size(), jobs, opt.threads,
-               opt.threads == 1 ? "" : "s", out.c_str());
+  return arms;
+}
 
-  // Without SA_RESTART, so that a signal interrupts the wait below.
-  struct sigaction action {};
-  action.sa_handler = on_compare_signal;
-  sigemptyset(&action.sa_mask);
-  sigaction(SIGINT, &action, nullptr);
-  sigaction(SIGTERM, &action, nullptr);
-  std::map<pid_t, Pair> running;
+// Runs whose directories another process still writes: after a compare
+// was killed its runs got SIGTERM and save after their iteration; a rerun
+// waits for them (at most two minutes), then refuses, naming the writer.
+void wait_for_writers(const std::vector<Pair>& pairs) {
+  for (const auto& p : pairs) {
+    std::string holder = io::DirectoryLock::holder(p.dir);
+    if (holder.empty()) continue;
+    std::fprintf(stderr, "  waiting for %s: it is being written by %s\n", p.dir.c_str(),
+                 holder.c_str());
+    for (int i = 0; i < 1200 && !holder.empty() && !stopping(); ++i) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+      holder = io::DirectoryLock::holder(p.dir);
+    }
+    POSA_REQUIRE(holder.empty() || stopping(),
+                 p.dir.string() + " is still being written by " + holder +
+                     " after two minutes: stop that process or wait for it, then run again");
+  }
+}
+
+struct Outcome {
   std::vector<std::string> failed;
+};
+
+// Runs `todo`, `jobs` at a time; forwards each Ctrl-C (SIGINT, SIGTERM)
+// to the runs, and starts no more after the first.
+Outcome run_all(const std::vector<std::pair<Pair, RunState>>& todo, const CompareOptions& opt,
+                int jobs) {
+  std::map<pid_t, Pair> running;
+  Outcome outcome;
   std::size_t next = 0;
-  bool forwarded = false;
+  int forwarded = 0;
   while (next < todo.size() || !running.empty()) {
-    while (!g_stop.load() && next < todo.size() && static_cast<int>(running.size()) < jobs) {
+    while (!stopping() && next < todo.size() && static_cast<int>(running.size()) < jobs) {
       const auto& [p, st] = todo[next++];
       const pid_t pid = launch(train_args(p, opt, st), p.dir / "train.log");
       running.emplace(pid, p);
@@ -388,11 +423,8 @@ int run_compare(const CompareOptions& opt) {
                    static_cast<unsigned long long>(p.seed),
                    st == RunState::kResumable ? " (resuming)" : "");
     }
-    if (g_stop.load() && !forwarded) {
-      // The runs save their checkpoints and stop.
+    for (const int signals = g_signals.load(); forwarded < signals; ++forwarded)
       for (const auto& [pid, p] : running) kill(pid, SIGINT);
-      forwarded = true;
-    }
     int status = 0;
     const pid_t pid = waitpid(-1, &status, 0);
     if (pid < 0) {
@@ -403,27 +435,21 @@ int run_compare(const CompareOptions& opt) {
     if (it == running.end()) continue;
     const Pair p = it->second;
     running.erase(it);
-    const bool ok = WIFEXITED(status) && WEXITSTATUS(status) == 0;
-    if (ok) {
+    if (WIFEXITED(status) && WEXITSTATUS(status) == 0) {
       std::fprintf(stderr, "  finished %s seed %llu\n", p.arm.label.c_str(),
                    static_cast<unsigned long long>(p.seed));
-    } else if (!g_stop.load()) {
-      failed.push_back(p.arm.label + " seed " + std::to_string(p.seed) + " (see " +
-                       (p.dir / "train.log").string() + ")");
+    } else if (!stopping()) {
+      outcome.failed.push_back(p.arm.label + " seed " + std::to_string(p.seed) + " (see " +
+                               (p.dir / "train.log").string() + ")");
     }
   }
-  if (g_stop.load()) {
-    std::fprintf(stderr,
-                 "interrupted: the runs saved their checkpoints; run the same command again to "
-                 "continue\n");
-    return 130;
-  }
-  if (!failed.empty()) {
-    std::string list;
-    for (const auto& f : failed) list += (list.empty() ? "" : "; ") + f;
-    throw Error("compare: " + std::to_string(failed.size()) + " run(s) failed: " + list);
-  }
+  return outcome;
+}
 
+// summary.json, the table, and curves.png. The summary is complete before
+// the plot is drawn, and a plot that fails (no gnuplot, say) is a warning
+// that leaves no curves.png, not an error that hides the summary.
+int finish(const CompareOptions& opt, const std::vector<Pair>& pairs, const fs::path& out) {
   std::vector<std::string> table;
   const auto summary = summarize(opt, pairs, table);
   const std::string text = summary.dump(2) + "\n";
@@ -436,9 +462,97 @@ int run_compare(const CompareOptions& opt) {
     runs.push_back(p.dir);
     labels.push_back(p.arm.label);
   }
-  plot_runs(runs, out / "curves.png", opt.metric, opt.env, labels);
+  try {
+    plot_runs(runs, out / "curves.png", opt.metric, opt.env, labels);
+  } catch (const Error& e) {
+    std::fflush(stdout);
+    std::fprintf(stderr,
+                 "posa compare: warning: no curves.png: %s; %s is complete (draw the curves with "
+                 "posa plot %s -o %s)\n",
+                 e.what(), (out / "summary.json").c_str(), out.c_str(),
+                 (out / "curves.png").c_str());
+    std::printf("wrote %s\n", (out / "summary.json").c_str());
+    return 0;
+  }
   std::printf("wrote %s and %s\n", (out / "summary.json").c_str(), (out / "curves.png").c_str());
   return 0;
+}
+
+// The pairs of the comparison, and what each needs; runs that start again
+// say why.
+std::vector<std::pair<Pair, RunState>> plan(const std::vector<Pair>& pairs,
+                                            const CompareOptions& opt, int& complete) {
+  std::vector<std::pair<Pair, RunState>> todo;
+  complete = 0;
+  for (const auto& p : pairs) {
+    std::string why;
+    const RunState st = inspect(p, opt, why);
+    if (!why.empty()) std::fprintf(stderr, "  %s starts again: %s\n", p.dir.c_str(), why.c_str());
+    if (st == RunState::kComplete) {
+      ++complete;
+    } else {
+      todo.emplace_back(p, st);
+    }
+  }
+  return todo;
+}
+
+int run_compare(const CompareOptions& opt) {
+  {
+    algo::RunSpec task;
+    task.env = opt.env;
+    task.env_arg = opt.env_args;
+    task.env_plugin = opt.env_plugins;
+    algo::make_task(task);  // a bad id, option or plugin fails before anything starts
+  }
+  POSA_REQUIRE(opt.steps > 0, "--steps must be positive");
+  POSA_REQUIRE(!opt.estimators.empty() && !opt.seeds.empty(),
+               "--estimators and --seeds need at least one value each");
+  std::set<std::uint64_t> seeds;
+  for (const auto seed : opt.seeds)
+    POSA_REQUIRE(seeds.insert(seed).second,
+                 "--seeds: " + std::to_string(seed) + " is listed twice");
+  if (!opt.train_config.empty())
+    POSA_REQUIRE(fs::exists(opt.train_config),
+                 "--train-config " + opt.train_config + ": no such file");
+  const std::vector<Arm> arms = checked_arms(opt);
+  const fs::path out = opt.out;
+  const io::DirectoryLock lock(out);  // one compare per directory
+
+  // Without SA_RESTART, so that a signal interrupts the waits below.
+  struct sigaction action {};
+  action.sa_handler = on_compare_signal;
+  sigemptyset(&action.sa_mask);
+  sigaction(SIGINT, &action, nullptr);
+  sigaction(SIGTERM, &action, nullptr);
+  std::vector<Pair> pairs;
+  for (const auto& arm : arms)
+    for (auto s : opt.seeds)
+      pairs.push_back({arm, s, out / arm.dir_name / ("seed" + std::to_string(s))});
+  wait_for_writers(pairs);
+  int complete = 0;
+  const auto todo =
+      stopping() ? decltype(plan(pairs, opt, complete)){} : plan(pairs, opt, complete);
+  const int cores = std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+  const int jobs = opt.jobs > 0 ? opt.jobs : std::max(1, cores / opt.threads);
+  std::fprintf(stderr,
+               "posa compare: %s, %zu runs (%d complete, %zu to run), %d at a time, %d thread%s "
+               "each -> %s\n",
+               opt.env.c_str(), pairs.size(), complete, todo.size(), jobs, opt.threads,
+               opt.threads == 1 ? "" : "s", out.c_str());
+  const Outcome outcome = run_all(todo, opt, jobs);
+  if (stopping()) {
+    std::fprintf(stderr, "interrupted: %s; run the same command again to continue\n",
+                 g_signals.load() > 1 ? "the runs stopped at once, each at its last checkpoint"
+                                      : "the runs saved their checkpoints");
+    return 130;
+  }
+  if (!outcome.failed.empty()) {
+    std::string list;
+    for (const auto& f : outcome.failed) list += (list.empty() ? "" : "; ") + f;
+    throw Error("compare: " + std::to_string(outcome.failed.size()) + " run(s) failed: " + list);
+  }
+  return finish(opt, pairs, out);
 }
 
 }  // namespace

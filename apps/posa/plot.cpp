@@ -5,6 +5,7 @@
 #include "plot.hpp"
 
 #include <sys/wait.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
@@ -164,11 +165,15 @@ void plot_runs(const std::vector<fs::path>& runs, const fs::path& png, const std
     ++g;
   }
   POSA_REQUIRE(g > 0, "no run has any rows yet");
+  // Drawn beside png and renamed over it once complete: a failing gnuplot
+  // leaves no empty or partial png (nor replaces an older one).
+  const fs::path drawn =
+      png.parent_path() / ("." + png.filename().string() + "." + std::to_string(getpid()) + ".tmp");
   const fs::path script = tmp / "plot.gp";
   {
     std::ofstream s(script);
     s << "set terminal pngcairo size 1000,620 enhanced font 'sans,11'\n"
-      << "set output " << quoted(fs::absolute(png).string()) << "\n"
+      << "set output " << quoted(fs::absolute(drawn).string()) << "\n"
       << "set title "
       << quoted(
              title + " (mean and 95% band over seeds" +
@@ -188,6 +193,11 @@ void plot_runs(const std::vector<fs::path>& runs, const fs::path& png, const std
     std::getline(e, err);
   }
   fs::remove_all(tmp);
+  const bool drew = status != -1 && WIFEXITED(status) && WEXITSTATUS(status) == 0;
+  std::error_code renamed, ignored;
+  if (drew) fs::rename(drawn, png, renamed);
+  fs::remove(drawn, ignored);
+  POSA_REQUIRE(!drew || !renamed, "cannot write " + png.string() + ": " + renamed.message());
   POSA_REQUIRE(status != -1 && WIFEXITED(status) && WEXITSTATUS(status) != 127,
                "gnuplot not found: install it (apt-get install gnuplot-nox)");
   POSA_REQUIRE(WIFEXITED(status) && WEXITSTATUS(status) == 0,

@@ -5,6 +5,7 @@
 // second writer's error names.
 
 #include <filesystem>
+#include <string>
 
 namespace posa::io {
 
@@ -14,6 +15,10 @@ class DirectoryLock {
   // directory and the holder's PID when another writer has it.
   explicit DirectoryLock(const std::filesystem::path& dir);
   ~DirectoryLock();
+  // Who holds dir's lock ("process 1234", "another process"), or "" when
+  // no one does. Takes the lock for an instant to find out, so a writer
+  // starting at that very instant may be refused.
+  static std::string holder(const std::filesystem::path& dir);
   DirectoryLock(const DirectoryLock&) = delete;
   DirectoryLock& operator=(const DirectoryLock&) = delete;
 
