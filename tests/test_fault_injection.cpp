@@ -1,11 +1,12 @@
 // Fault injection on run directories, through the posa binary: concurrent
 // writers, kill -9 of train and of compare at random points followed by a
 // rerun, truncated and edited logs, resumes with conflicting settings, a
-// full disk at each write (POSA_FAIL_WRITE, io/checkpoint.hpp) and inputs
-// that cannot be honoured. Each case asserts that nothing is lost (the
-// rerun ends with the rows of an undisturbed run) or that the error names
-// the problem and changes no file. Small quadratic runs, so that the whole
-// suite stays fast under the sanitizers too.
+// full disk at each write (POSA_FAIL_WRITE, io/checkpoint.hpp), Ctrl-C
+// twice, more threads than help and inputs that cannot be honoured. Each
+// case asserts that nothing is lost (the rerun ends with the rows of an
+// undisturbed run) or that the error names the problem and changes no
+// file. Small quadratic runs, so that the whole suite stays fast under the
+// sanitizers too.
 
 #include <gtest/gtest.h>
 #include <unistd.h>
