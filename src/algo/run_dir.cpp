@@ -7,6 +7,7 @@
 #include <sstream>
 
 #include "posa/algo/trainer.hpp"
+#include "posa/algo/training_eval.hpp"
 #include "posa/core/error.hpp"
 #include "posa/io/checkpoint.hpp"
 #include "posa/version.hpp"
@@ -90,6 +91,13 @@ RunDirectory RunDirectory::create(const fs::path& dir, bool overwrite) {
                dir.string() +
                    " already holds a run: resume it, overwrite it or choose another "
                    "directory");
+  // A run that ended before its first checkpoint still has its logs.
+  std::string files;
+  for (const char* f : {"config.json", "progress.csv", "eval.csv"})
+    if (fs::exists(dir / f)) files += std::string(files.empty() ? "" : ", ") + f;
+  POSA_REQUIRE(files.empty(), dir.string() + " already holds a run's " + files +
+                                  " (without a checkpoint, so it cannot be resumed): overwrite "
+                                  "it or choose another directory");
   return run;
 }
 
@@ -99,6 +107,8 @@ RunDirectory RunDirectory::open(const fs::path& dir) {
 }
 
 void RunDirectory::start(const RunSpec& spec, long resume_after) {
+  // Every log checked before any file is written.
+  if (resume_after >= 0) check_logs(dir_, spec, resume_after);
   nlohmann::json j = spec;
   j["version"] = kVersion;
   const std::string text = j.dump(2) + "\n";
@@ -122,6 +132,12 @@ void RunDirectory::log(const IterationStats& stats) {
   if (tensorboard_) log_scalars(*tensorboard_, progress_columns(), row, stats.total_steps);
 }
 
+void check_logs(const fs::path& dir, const RunSpec& spec, long iteration) {
+  (void)io::resumable_rows(dir / "progress.csv", progress_columns(), iteration);
+  if (spec.eval_every > 0)
+    (void)io::resumable_rows(dir / "eval.csv", eval_columns(), iteration, spec.eval_every);
+}
+
 void log_scalars(io::EventWriter& writer, const std::vector<std::string>& columns,
                  const std::vector<std::string>& row, long step) {
   for (std::size_t i = 0; i < columns.size() && i < row.size(); ++i) {
@@ -137,7 +153,8 @@ void RunDirectory::save(const io::Checkpoint& checkpoint) const {
 }
 
 std::unique_ptr<Trainer> resume_trainer(const fs::path& dir, dist::Communicator& comm,
-                                        env::EnvFactory make_env) {
+                                        env::EnvFactory make_env,
+                                        const std::function<void(RunSpec&)>& amend) {
   std::vector<std::uint8_t> bytes;
   const fs::path ck = dir / "checkpoint.posa";
   if (comm.rank() == 0) {
@@ -146,7 +163,7 @@ std::unique_ptr<Trainer> resume_trainer(const fs::path& dir, dist::Communicator&
   }
   comm.broadcast_bytes(bytes);
   return Trainer::from_checkpoint(io::Checkpoint::decode(bytes, ck.string()), &comm,
-                                  std::move(make_env));
+                                  std::move(make_env), amend);
 }
 
 }  // namespace posa::algo

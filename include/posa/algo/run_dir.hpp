@@ -6,6 +6,7 @@
 // need no shared file system.
 
 #include <filesystem>
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -36,8 +37,9 @@ std::filesystem::path default_run_dir(const RunSpec& spec);
 
 class RunDirectory {
  public:
-  // A new run: an Error if `dir` holds one (a checkpoint), unless
-  // `overwrite`, which removes the run's files first. Both take the
+  // A new run: an Error if `dir` holds one (a checkpoint, or the logs of
+  // a run that ended before its first), unless `overwrite`, which removes
+  // the run's files first. Both take the
   // directory's lock (io::DirectoryLock) for the object's lifetime, first:
   // a second writer, even one overwriting, fails before touching a file.
   static RunDirectory create(const std::filesystem::path& dir, bool overwrite);
@@ -48,7 +50,9 @@ class RunDirectory {
   [[nodiscard]] std::filesystem::path checkpoint_path() const { return dir_ / "checkpoint.posa"; }
 
   // Writes config.json and opens progress.csv: a fresh one, or (resuming
-  // after `resume_after` iterations) the rows up to that iteration kept.
+  // after `resume_after` iterations) the rows up to that iteration kept,
+  // once check_logs has found them all there (an Error before any file is
+  // written otherwise).
   void start(const RunSpec& spec, long resume_after);
   void log(const IterationStats& stats);
   void save(const io::Checkpoint& checkpoint) const;
@@ -66,6 +70,11 @@ class RunDirectory {
   std::unique_ptr<io::EventWriter> tensorboard_;
 };
 
+// Checks the logs of the run of `spec` in `dir` against its checkpoint at
+// `iteration`: progress.csv, and eval.csv when the run evaluates
+// (io::resumable_rows, whose Error names the file and the first bad row).
+void check_logs(const std::filesystem::path& dir, const RunSpec& spec, long iteration);
+
 // Every value of `row` (under `columns`) that is a finite number, as a
 // scalar of `writer` at `step`.
 void log_scalars(io::EventWriter& writer, const std::vector<std::string>& columns,
@@ -73,8 +82,10 @@ void log_scalars(io::EventWriter& writer, const std::vector<std::string>& column
 
 // The trainer of the run saved in `dir`: rank 0 reads its checkpoint and
 // broadcasts it (a collective; every rank passes the same dir). With
-// `make_env`, the environments are made by it (as the run's were).
+// `make_env`, the environments are made by it (as the run's were);
+// `amend` as for Trainer::from_checkpoint.
 std::unique_ptr<Trainer> resume_trainer(const std::filesystem::path& dir, dist::Communicator& comm,
-                                        env::EnvFactory make_env = nullptr);
+                                        env::EnvFactory make_env = nullptr,
+                                        const std::function<void(RunSpec&)>& amend = nullptr);
 
 }  // namespace posa::algo
