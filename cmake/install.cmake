@@ -33,4 +33,6 @@ set(CPACK_DEBIAN_PACKAGE_DEPENDS "libmujoco-dev, libeigen3-dev, nlohmann-json3-d
 if(POSA_HAVE_MPI)
   string(APPEND CPACK_DEBIAN_PACKAGE_DEPENDS ", libopenmpi-dev")
 endif()
+# posa record opens GL at run time and runs ffmpeg: wanted, not required.
+set(CPACK_DEBIAN_PACKAGE_RECOMMENDS "ffmpeg, libegl1, libegl-mesa0, libgl1, libopengl0, libosmesa6")
 include(CPack)
