@@ -8,6 +8,7 @@
 #include <utility>
 #include <vector>
 
+#include "option_text.hpp"
 #include "posa/core/error.hpp"
 #include "posa/core/rng.hpp"
 #include "posa/io/bytes.hpp"
@@ -22,20 +23,8 @@ std::string base_id(int n) {
   return "PointMass-n" + std::to_string(n);
 }
 
-// Shortest text that reads back as the same double.
-std::string format_double(double value) {
-  char buf[64];
-  const auto result = std::to_chars(buf, buf + sizeof(buf), value);
-  return {buf, result.ptr};
-}
-
-template <class T>
-bool parse_number(const std::string& text, T& out) {
-  if (text.empty()) return false;
-  const char* end = text.data() + text.size();
-  const auto result = std::from_chars(text.data(), end, out);
-  return result.ec == std::errc() && result.ptr == end;
-}
+using detail::format_double;
+using detail::parse_number;
 
 void apply_option(const std::string& id, const std::string& key, const std::string& value,
                   PointMassSpec& spec) {

@@ -11,6 +11,7 @@
 #include <utility>
 #include <vector>
 
+#include "option_text.hpp"
 #include "posa/core/error.hpp"
 #include "posa/io/bytes.hpp"
 
@@ -35,20 +36,8 @@ std::string base_id(int m, int k) {
   return "Quadratic-m" + std::to_string(m) + "-k" + std::to_string(k);
 }
 
-// Shortest text that reads back as the same double.
-std::string format_double(double value) {
-  char buf[64];
-  const auto result = std::to_chars(buf, buf + sizeof(buf), value);
-  return {buf, result.ptr};
-}
-
-template <class T>
-bool parse_number(const std::string& text, T& out) {
-  if (text.empty()) return false;
-  const char* end = text.data() + text.size();
-  const auto result = std::from_chars(text.data(), end, out);
-  return result.ec == std::errc() && result.ptr == end;
-}
+using detail::format_double;
+using detail::parse_number;
 
 // Reads the decimal number that starts at text[pos] into `out`, advancing
 // pos. False if there is no digit; an Error if it does not fit an int.
