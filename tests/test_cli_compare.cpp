@@ -175,7 +175,7 @@ TEST(CliCompare, ChecksEverySettingOfAnExistingRun) {
   int checked = 0;
   for (const algo::Setting& s : algo::settings()) {
     for (const char* own : {"env", "env_arg", "env_plugin", "estimator", "seed", "steps", "threads",
-                            "checkpoint_every"})
+                            "checkpoint_every", "snapshot_every"})
       if (s.name == own) goto next;
     {
       const auto [value, other] = arm_and_other(s);

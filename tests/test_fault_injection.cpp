@@ -267,7 +267,9 @@ TEST(FaultInjection, ResumeKeepsTheRunsSettingsAndExtendsOnlyItsLength) {
   for (const Case& c : {
            Case{" --learning-rate 0.001",
                 "--learning-rate 0.001 differs from the run's config (0.0003): a resumed run "
-                "keeps its settings; only --steps, --threads, --checkpoint-every may change"},
+                "keeps its settings; only --steps, --threads, --checkpoint-every, --snapshot-every "
+                "may "
+                "change"},
            Case{" --env Quadratic-m6-k2",
                 "--env Quadratic-m6-k2 differs from the run's config "
                 "(Quadratic-m4-k2)"},

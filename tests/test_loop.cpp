@@ -4,6 +4,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <csignal>
 #include <fstream>
 
@@ -66,6 +67,47 @@ TEST(Loop, StopsWhenAskedAndResumesToTheUninterruptedRun) {
   testing::expect_error([&] { (void)RunDirectory::open(cut); }, {"no checkpoint.posa"});
   fs::remove_all(straight);
   fs::remove_all(cut);
+}
+
+// snapshot_every keeps the checkpoint each time the run passes a multiple
+// of it; each snapshot is the checkpoint a run stopped there would have.
+TEST(Loop, KeepsSnapshotsThatAreTheCheckpointsOfTheirIteration) {
+  const fs::path kept = testing::fresh_dir("loop-snapshots"),
+                 cut = testing::fresh_dir("loop-snapshot-cut");
+  RunSpec spec = small_spec();
+  spec.snapshot_every = 500;  // passed at iterations 2, 4 and 6 of 256 steps
+  {
+    Trainer t(spec);
+    RunDirectory dir = RunDirectory::create(kept, false);
+    dir.start(t.spec(), -1);
+    EXPECT_EQ(run_loop(t, &dir, {}), LoopEnd::kDone);
+  }
+  std::vector<std::string> names;
+  for (const auto& e : fs::directory_iterator(kept / "snapshots"))
+    names.push_back(e.path().filename().string());
+  std::sort(names.begin(), names.end());
+  EXPECT_EQ(names, (std::vector<std::string>{"steps_000000512.posa", "steps_000001024.posa",
+                                             "steps_000001536.posa"}));
+  {
+    Trainer t(spec);
+    RunDirectory dir = RunDirectory::create(cut, false);
+    dir.start(t.spec(), -1);
+    LoopHooks hooks;
+    hooks.stop = [&] { return t.iteration() == 2; };
+    EXPECT_EQ(run_loop(t, &dir, hooks), LoopEnd::kStopped);
+  }
+  // The same state (a checkpoint's bytes also hold the wall time).
+  const auto same_policy = [](const SavedPolicy& a, const SavedPolicy& b) {
+    EXPECT_EQ(a.iteration, b.iteration);
+    EXPECT_EQ(a.policy.params(), b.policy.params());
+    EXPECT_EQ(a.obs_norm.stats().mean(), b.obs_norm.stats().mean());
+  };
+  const auto snapshot = [&](const char* name) {
+    return read_policy(io::Checkpoint::read(kept / "snapshots" / name));
+  };
+  same_policy(snapshot("steps_000000512.posa"), read_policy(cut));
+  EXPECT_EQ(snapshot("steps_000000512.posa").iteration, 2);
+  same_policy(snapshot("steps_000001536.posa"), read_policy(kept));
 }
 
 TEST(Loop, SignalsAskToStopWhileInstalled) {

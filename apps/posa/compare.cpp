@@ -160,12 +160,13 @@ algo::RunSpec intended_spec(const Pair& p, const CompareOptions& opt) {
 
 // The settings in which a run's configuration differs from the intended
 // one ("; its lr is 0.001, not 0.0003"), those that do not change what is
-// computed (threads, checkpoint_every) and those the intended one leaves
-// to the preset or the task aside.
+// computed (those that may change on resume, but for steps) and those the
+// intended one leaves to the preset or the task aside.
 std::string differences(const algo::RunSpec& run, const algo::RunSpec& intended) {
   std::string out;
   for (const auto& s : algo::settings()) {
-    if (s.name == "threads" || s.name == "checkpoint_every" || !s.is_set(intended)) continue;
+    const bool keeps_meaning = s.name != "steps" && algo::may_change_on_resume(s.name);
+    if (keeps_meaning || !s.is_set(intended)) continue;
     if (s.text(run) != s.text(intended))
       out += "; its " + std::string(s.name) + " is " + s.text(run) + ", not " + s.text(intended);
   }

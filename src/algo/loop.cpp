@@ -34,10 +34,19 @@ extern "C" void on_stop_signal(int) {
 using Handler = void (*)(int);
 Handler g_previous_int = SIG_DFL, g_previous_term = SIG_DFL;
 
-// A collective: every rank checkpoints, rank 0 writes.
-void save(const Trainer& trainer, const RunDirectory* dir) {
+// A collective: every rank checkpoints, rank 0 writes; with `snapshot`
+// also the copy under DIR/snapshots.
+void save(const Trainer& trainer, const RunDirectory* dir, bool snapshot = false) {
   const io::Checkpoint ck = trainer.checkpoint();
-  if (dir != nullptr) dir->save(ck);
+  if (dir == nullptr) return;
+  dir->save(ck);
+  if (snapshot) dir->save_snapshot(ck, trainer.total_steps());
+}
+
+// Whether the steps from `before` to `after` pass a multiple of `every`
+// (never when every is 0).
+bool passes_multiple(long before, long after, long every) {
+  return every > 0 && after / every > before / every;
 }
 
 }  // namespace
@@ -65,9 +74,12 @@ LoopEnd run_loop(Trainer& trainer, RunDirectory* dir, const LoopHooks& hooks) {
   if (trainer.iteration() == 0) save(trainer, dir);
   const auto stop = [&] { return comm.any(hooks.stop && hooks.stop()); };
   while (!trainer.done() && !stop()) {
+    const long steps_before = trainer.total_steps();
     const IterationStats s = trainer.iterate();
     if (dir != nullptr) dir->log(s);
-    if (s.iteration % spec.checkpoint_every == 0 || trainer.done()) save(trainer, dir);
+    const bool snapshot = passes_multiple(steps_before, s.total_steps, spec.snapshot_every);
+    if (snapshot || s.iteration % spec.checkpoint_every == 0 || trainer.done())
+      save(trainer, dir, snapshot);
     if (hooks.after_iteration) hooks.after_iteration(s);
   }
   if (trainer.done()) return LoopEnd::kDone;

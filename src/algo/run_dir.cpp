@@ -86,6 +86,7 @@ RunDirectory RunDirectory::create(const fs::path& dir, bool overwrite) {
       fs::remove(dir / f);
     fs::remove_all(dir / "tb");
     fs::remove_all(dir / "videos");
+    fs::remove_all(dir / "snapshots");
   }
   POSA_REQUIRE(!fs::exists(dir / "checkpoint.posa"),
                dir.string() +
@@ -150,6 +151,15 @@ void log_scalars(io::EventWriter& writer, const std::vector<std::string>& column
 
 void RunDirectory::save(const io::Checkpoint& checkpoint) const {
   checkpoint.write(checkpoint_path());
+}
+
+fs::path RunDirectory::save_snapshot(const io::Checkpoint& checkpoint, long total_steps) const {
+  char name[40];
+  std::snprintf(name, sizeof name, "steps_%09ld.posa", total_steps);
+  const fs::path dir = dir_ / "snapshots";
+  fs::create_directories(dir);
+  checkpoint.write(dir / name);
+  return dir / name;
 }
 
 std::unique_ptr<Trainer> resume_trainer(const fs::path& dir, dist::Communicator& comm,

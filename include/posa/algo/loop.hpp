@@ -1,7 +1,9 @@
 #pragma once
 // The training loop of a run directory, as steps stacked around
 // Trainer::iterate(): the progress row, the checkpoint every
-// checkpoint_every iterations and at the end, the stop request (Ctrl-C),
+// checkpoint_every iterations and at the end, the snapshots (a kept copy
+// of the checkpoint each time the steps pass a multiple of
+// snapshot_every), the stop request (Ctrl-C),
 // and the caller's own hooks. `posa train` is this loop with a progress
 // line; a library user gets the same run directory, resume and signal
 // handling.

@@ -56,6 +56,9 @@ class RunDirectory {
   void start(const RunSpec& spec, long resume_after);
   void log(const IterationStats& stats);
   void save(const io::Checkpoint& checkpoint) const;
+  // Keeps a copy of `checkpoint`, taken after `total_steps` steps, as
+  // DIR/snapshots/steps_NNNNNNNNN.posa (written atomically); returns its path.
+  std::filesystem::path save_snapshot(const io::Checkpoint& checkpoint, long total_steps) const;
   // With the tensorboard setting, DIR/tb's event file (a new one per
   // start): the config as text, and every numeric column of each logged
   // row as a scalar at step total_steps. Null otherwise.

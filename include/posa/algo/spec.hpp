@@ -48,6 +48,9 @@ using Strings = std::vector<std::string>;
   X(envs, int, 4, "", range(1, 4096), "parallel environments of each process")                     \
   X(threads, int, 2, "", range(1, 256), "threads stepping the environments and running updates")   \
   X(checkpoint_every, int, 1, "iterations", at_least(1), "checkpoint interval")                    \
+  X(snapshot_every, long, 0, "environment steps", at_least(0),                                   \
+    "also keep the checkpoint each time the run passes a multiple of N steps, as "                 \
+    "DIR/snapshots/steps_NNNNNNNNN.posa (0: never)")                                               \
   X(tensorboard, bool, false, "", any(),                                                          \
     "also log to TensorBoard (DIR/tb): every numeric progress and evaluation column, the config")  \
   X(eval_every, int, 0, "iterations", at_least(0),                                                \
