@@ -49,6 +49,7 @@ inline const std::map<std::string, std::pair<std::string, std::string>>& two_val
       {"value_hidden", {"32,32", "256"}},
       {"activation", {"relu", "tanh"}},
       {"init_log_std", {"-0.5", "0"}},
+      {"policy_factored", {"false", "true"}},
       {"subspaces", {"2", "auto"}},
       {"baseline", {"stein", "rb"}},
       {"covariance", {"block", "diag"}},

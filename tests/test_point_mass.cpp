@@ -145,6 +145,22 @@ TEST(PointMass, SizesBoundsAndTruePartition) {
   }
 }
 
+// Agent i's block {2i, 2i + 1} sees its own five values; a composite of
+// two copies shifts them by the first copy's 15.
+TEST(PointMass, ObservationBlocksAreEachAgentsOwnValues) {
+  const PointMassEnv env = make("PointMass-n3");
+  const auto blocks = env.observation_blocks();
+  ASSERT_TRUE(blocks.has_value());
+  EXPECT_EQ(*blocks, (std::vector<std::vector<int>>{
+                         {0, 1, 2, 3, 4}, {5, 6, 7, 8, 9}, {10, 11, 12, 13, 14}}));
+  const auto composite = posa::env::make_env("2x-PointMass-n3");
+  const auto shifted = composite->observation_blocks();
+  ASSERT_TRUE(shifted.has_value());
+  ASSERT_EQ(shifted->size(), 6U);
+  EXPECT_EQ((*shifted)[3], (std::vector<int>{15, 16, 17, 18, 19}));
+  EXPECT_EQ(composite->true_partition()->blocks()[3], (std::vector<int>{6, 7}));
+}
+
 TEST(PointMass, TheRegistryListsAndMakesIt) {
   bool listed = false;
   for (const auto& info : posa::env::list_envs())

@@ -9,6 +9,7 @@
 
 #include <Eigen/Cholesky>
 #include <Eigen/LU>
+#include <algorithm>
 #include <cmath>
 #include <functional>
 #include <numbers>
@@ -620,6 +621,129 @@ TEST(GaussianPolicyTest, GradientEntropyCoefficient) {
 }
 TEST(GaussianPolicyTest, GradientAllPathsTogether) {
   run_gradient_cases(Path::kAll);
+}
+
+// ------------------------------------------------------- factored mean network
+
+// Two factors over 6 observation dims (dim 4 in neither) and 4 action
+// dims, hidden layers of 5 and 4 units (groups of 3 + 2 and 2 + 2).
+GaussianPolicyConfig factored_config() {
+  GaussianPolicyConfig cfg = make_config(6, 4, Covariance::kDiag);
+  cfg.mean_factors = {{.obs = {0, 2, 5}, .act = {1, 3}}, {.obs = {1, 3}, .act = {0, 2}}};
+  return cfg;
+}
+
+Policy factored_policy(std::uint64_t seed) {
+  Policy p(factored_config(), Partition::parse(4, "1,3|0,2"));
+  Rng rng(seed);
+  p.init(rng);
+  return p;
+}
+
+// Each factor's means move with its own observation dims and with no
+// other: the change is exactly zero, not merely small.
+TEST(GaussianPolicyTest, FactoredMeanSeesOnlyItsOwnObservation) {
+  Policy p = factored_policy(31);
+  Rng rng(32);
+  randomize(p, rng);
+  p.params().head(p.mean_network().num_params()).array() *= p.mean_mask().array();
+  const MatrixD obs = random_matrix(6, 3, rng);
+  Policy::Workspace ws;
+  const MatrixD base = p.mean(obs, ws);
+  const std::vector<std::vector<Index>> moves = {{1, 3}, {0, 2}, {1, 3}, {0, 2}, {}, {1, 3}};
+  for (Index j = 0; j < 6; ++j) {
+    MatrixD shifted = obs;
+    shifted.row(j).array() += 0.5;
+    const MatrixD diff = p.mean(shifted, ws) - base;
+    for (Index a = 0; a < 4; ++a) {
+      const auto& own = moves[static_cast<std::size_t>(j)];
+      const bool sees = std::find(own.begin(), own.end(), a) != own.end();
+      if (sees) {
+        EXPECT_GT(diff.row(a).cwiseAbs().maxCoeff(), 1e-6) << "obs " << j << " act " << a;
+      } else {
+        EXPECT_EQ(diff.row(a).cwiseAbs().maxCoeff(), 0.0) << "obs " << j << " act " << a;
+      }
+    }
+  }
+}
+
+// init() masks the dense orthogonal init and gives every row back its norm.
+TEST(GaussianPolicyTest, FactoredInitIsTheMaskedDenseInitWithItsRowNorms) {
+  const Policy p = factored_policy(41);
+  GaussianPolicyConfig dense_cfg = factored_config();
+  dense_cfg.mean_factors.clear();
+  Policy dense(dense_cfg, Partition::parse(4, "1,3|0,2"));
+  Rng rng(41);
+  dense.init(rng);
+  const auto& net = p.mean_network();
+  for (Index l = 0; l < net.num_layers(); ++l) {
+    const auto w = net.weight(p.params().data(), l);
+    const auto d = net.weight(dense.params().data(), l);
+    const auto m = net.weight(p.mean_mask().data(), l);
+    EXPECT_GT((m.array() == 0.0).count(), 0) << "layer " << l;
+    for (Index i = 0; i < w.rows(); ++i) {
+      EXPECT_NEAR(w.row(i).norm(), d.row(i).norm(), 1e-12) << "layer " << l << " row " << i;
+      for (Index j = 0; j < w.cols(); ++j) {
+        if (m(i, j) == 0.0) {
+          EXPECT_EQ(w(i, j), 0.0);
+        } else {
+          EXPECT_NEAR(w(i, j) / d(i, j), d.row(i).norm() / d.row(i).cwiseProduct(m.row(i)).norm(),
+                      1e-9);
+        }
+      }
+    }
+  }
+}
+
+// The factored gradient is the dense network's gradient (central finite
+// differences at the same parameters) where the mask keeps a weight, and
+// exactly zero across factors.
+TEST(GaussianPolicyTest, FactoredGradientIsTheDenseGradientMasked) {
+  Policy p = factored_policy(51);
+  Rng rng(52);
+  randomize(p, rng);
+  p.params().head(p.mean_network().num_params()).array() *= p.mean_mask().array();
+  const MatrixD obs = random_matrix(6, 4, rng);
+  const MatrixD action = manual_mean(p, obs) + random_matrix(4, 4, rng);
+  const MatrixD g = random_matrix(2, 4, rng), r = random_matrix(4, 4, rng),
+                xi = random_matrix(4, 4, rng);
+  Objective obj;
+  obj.obs = &obs;
+  obj.action = &action;
+  obj.g = &g;
+  obj.r = &r;
+  obj.xi = &xi;
+  VectorD grad = VectorD::Zero(p.num_params());
+  obj.accumulate(p, grad);
+  const VectorD fd = finite_difference(p, obj);
+  const Index net = p.mean_network().num_params();
+  int kept = 0, cut = 0;
+  for (Index i = 0; i < p.num_params(); ++i) {
+    if (i < net && p.mean_mask()[i] == 0.0) {
+      EXPECT_EQ(grad[i], 0.0) << i;
+      cut += std::abs(fd[i]) > 1e-4 ? 1 : 0;  // the dense network would move them
+    } else {
+      EXPECT_NEAR(grad[i], fd[i], 1e-6 * (1.0 + std::abs(fd[i]))) << i;
+      ++kept;
+    }
+  }
+  EXPECT_GT(cut, 10);
+  EXPECT_GT(kept, 10);
+}
+
+TEST(GaussianPolicyTest, FactoredConfigurationErrorsNameTheProblem) {
+  GaussianPolicyConfig cfg = factored_config();
+  cfg.hidden = {5, 1};
+  expect_error([&] { Policy p(cfg, Partition::parse(4, "1,3|0,2")); },
+               {"hidden layer 2 has 1 units for 2 factors"});
+  cfg = factored_config();
+  cfg.mean_factors[1].act = {0};
+  expect_error([&] { Policy p(cfg, Partition::parse(4, "1,3|0,2")); },
+               {"action dim 2 is in no factor"});
+  cfg = factored_config();
+  cfg.mean_factors[1].act = {0, 2, 3};
+  expect_error([&] { Policy p(cfg, Partition::parse(4, "1,3|0,2")); },
+               {"action dim 3 is outside the action or in two factors"});
 }
 
 TEST(GaussianPolicyTest, GradientAllPathsIsSumOfParts) {

@@ -6,6 +6,7 @@
 #include <string>
 #include <vector>
 
+#include "error_matchers.hpp"
 #include "param_names.hpp"
 #include "posa/algo/trainer.hpp"
 #include "posa/core/error.hpp"
@@ -176,6 +177,37 @@ TEST(Trainer, BadSettingsAreRejected) {
   c = small_config("Hopper-v4", 2);
   c.gamma = 1.5;
   EXPECT_THROW(Trainer{c}, Error);
+}
+
+// policy_factored: the weights across the task's blocks start at zero and
+// stay zero through training, while the others learn; a task without
+// observation blocks is refused by name.
+TEST(Trainer, FactoredPolicyKeepsItsBlocksApartThroughTraining) {
+  RunSpec c = small_config("PointMass-n3", 3);
+  c.policy_factored = true;
+  Trainer t(c);
+  const VectorD start = t.policy().params().cast<double>();
+  while (!t.done()) (void)t.iterate();
+  const auto& mask = t.policy().mean_mask();
+  const Index net = t.policy().mean_network().num_params();
+  ASSERT_EQ(mask.size(), net);
+  const VectorD end = t.policy().params().cast<double>();
+  int kept = 0, moved = 0;
+  for (Index i = 0; i < net; ++i) {
+    if (mask[i] == 0) {
+      EXPECT_EQ(end[i], 0.0) << i;
+    } else {
+      ++kept;
+      moved += end[i] != start[i] ? 1 : 0;
+    }
+  }
+  EXPECT_LT(kept, net / 2);  // three blocks keep about a third of the weights
+  EXPECT_GT(moved, kept * 9 / 10);
+  c = small_config("Hopper-v4", 1);
+  c.policy_factored = true;
+  testing::expect_error([&] { Trainer{c}; },
+                        {"policy_factored needs a task that knows its blocks' observations; "
+                         "Hopper-v4 does not"});
 }
 
 // The critic's fit stops on its held-out samples: never more epochs than

@@ -73,15 +73,17 @@ partition::LearnerConfig learner_config(const RunSpec& spec,
 }  // namespace
 
 TrainState initial_state(const RunSpec& spec, const estimator::EstimatorSpec& estimator,
-                         Index obs_dim, Index act_dim, const Partition& partition, int rank) {
+                         Index obs_dim, Index act_dim, const Partition& partition, int rank,
+                         std::vector<policy::MeanFactor> mean_factors) {
+  policy::GaussianPolicyConfig policy = policy_config(spec, obs_dim, act_dim, estimator.covariance);
+  policy.mean_factors = std::move(mean_factors);
   POSA_REQUIRE(spec.gamma.has_value(), "initial_state needs a resolved specification (gamma)");
   const auto r = static_cast<std::uint64_t>(rank);
   nn::Mlp value_net(obs_dim, to_index(spec.value_hidden), 1, spec.activation);
   const Index value_size = value_net.num_params();
   TrainState s{.rng = Rng(spec.seed, kTrainStream + kTrainStreamPerRank * r),
                .obs = Matrix::Zero(obs_dim, spec.envs),
-               .policy = policy::GaussianPolicy(
-                   policy_config(spec, obs_dim, act_dim, estimator.covariance), partition),
+               .policy = policy::GaussianPolicy(policy, partition),
                .policy_adam = nn::Adam(0),
                .value = {std::move(value_net), Vector::Zero(value_size)},
                .value_adam = nn::Adam(value_size, {.epsilon = spec.adam_epsilon}),

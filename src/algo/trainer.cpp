@@ -86,12 +86,31 @@ const RunSpec& fits_memory(const RunSpec& spec, const env::VecEnv& envs) {
   return spec;
 }
 
+// policy_factored: one factor per true block, with its observation dims.
+std::vector<policy::MeanFactor> mean_factors(const RunSpec& spec, const env::Env& env) {
+  if (!spec.policy_factored) return {};
+  const auto partition = env.true_partition();
+  const auto obs = env.observation_blocks();
+  POSA_REQUIRE(partition.has_value() && obs.has_value(),
+               "policy_factored needs a task that knows its blocks' observations; " + env.id() +
+                   " does not (PointMass and the composites do)");
+  POSA_REQUIRE(static_cast<int>(obs->size()) == partition->num_blocks(),
+               env.id() + " gives " + std::to_string(obs->size()) + " observation blocks for " +
+                   std::to_string(partition->num_blocks()) + " action blocks");
+  std::vector<policy::MeanFactor> factors;
+  for (int k = 0; k < partition->num_blocks(); ++k)
+    factors.push_back(
+        {(*obs)[static_cast<std::size_t>(k)], partition->blocks()[static_cast<std::size_t>(k)]});
+  return factors;
+}
+
 TrainState first_state(const RunSpec& spec, const estimator::EstimatorSpec& e,
                        const env::VecEnv& envs, int rank) {
   const int m = static_cast<int>(envs.act_dim());
   const Partition p =
       estimator::initial_partition(e, m, envs.env(0).true_partition(), envs.env(0).id());
-  return initial_state(spec, e, envs.obs_dim(), envs.act_dim(), p, rank);
+  return initial_state(spec, e, envs.obs_dim(), envs.act_dim(), p, rank,
+                       mean_factors(spec, envs.env(0)));
 }
 
 void episode_stats(const RolloutBuffer& b, IterationStats& stats) {

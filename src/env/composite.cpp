@@ -48,6 +48,31 @@ CompositeEnv::CompositeEnv(std::vector<std::unique_ptr<Env>> copies, bool indepe
   clipped_ = VectorD::Zero(act_dim_);
 }
 
+std::optional<std::vector<std::vector<int>>> CompositeEnv::observation_blocks() const {
+  std::vector<std::vector<int>> blocks;
+  int offset = 0;
+  for (const auto& c : copies_) {
+    const auto n = static_cast<int>(c->obs_dim());
+    const auto inner_blocks =
+        c->true_partition().has_value() ? c->true_partition()->num_blocks() : 1;
+    std::vector<std::vector<int>> inner;
+    if (auto own = c->observation_blocks()) {
+      inner = std::move(*own);
+    } else if (inner_blocks == 1) {
+      inner.emplace_back();
+      for (int d = 0; d < n; ++d) inner.back().push_back(d);
+    } else {
+      return std::nullopt;
+    }
+    for (auto& b : inner) {
+      for (int& d : b) d += offset;
+      blocks.push_back(std::move(b));
+    }
+    offset += n;
+  }
+  return blocks;
+}
+
 std::string CompositeEnv::id() const {
   return std::to_string(copies_.size()) + "x-" + copies_.front()->id();
 }

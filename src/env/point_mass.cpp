@@ -134,6 +134,13 @@ std::optional<Partition> PointMassEnv::true_partition() const {
   return Partition(2 * spec_.agents, std::move(blocks));
 }
 
+std::optional<std::vector<std::vector<int>>> PointMassEnv::observation_blocks() const {
+  std::vector<std::vector<int>> blocks(static_cast<size_t>(spec_.agents));
+  for (int i = 0; i < spec_.agents; ++i)
+    for (int k = 0; k < 5; ++k) blocks[static_cast<size_t>(i)].push_back(5 * i + k);
+  return blocks;
+}
+
 void PointMassEnv::write_obs(std::span<double> obs) const {
   for (Index i = 0; i < pos_.cols(); ++i) {
     double* o = obs.data() + 5 * i;

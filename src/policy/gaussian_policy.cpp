@@ -11,6 +11,76 @@ namespace {
 
 constexpr double kLog2Pi = 1.8378770664093453;  // log(2 pi)
 
+// The group (0 .. groups-1) of unit u of a layer of n units split into
+// `groups` contiguous groups whose sizes differ by at most one.
+Index unit_group(Index u, Index n, Index groups) {
+  return u * groups / n;  // group f starts at unit ceil(f n / groups)
+}
+
+// The 0/1 mask of a factored mean network's parameters (layout of
+// nn::MlpT: per layer the out x in weight, column-major, then the bias).
+template <class T>
+VectorT<T> factored_mask(const nn::MlpT<T>& net, const std::vector<MeanFactor>& factors,
+                         Index obs_dim, Index act_dim) {
+  const auto groups = static_cast<Index>(factors.size());
+  std::vector<Index> obs_group(static_cast<std::size_t>(obs_dim), -1);
+  std::vector<Index> act_group(static_cast<std::size_t>(act_dim), -1);
+  for (Index f = 0; f < groups; ++f) {
+    for (int o : factors[static_cast<std::size_t>(f)].obs) {
+      POSA_REQUIRE(o >= 0 && o < obs_dim, "factored policy: observation dim " + std::to_string(o) +
+                                              " is outside 0.." + std::to_string(obs_dim - 1));
+      obs_group[static_cast<std::size_t>(o)] = f;
+    }
+    for (int a : factors[static_cast<std::size_t>(f)].act) {
+      POSA_REQUIRE(a >= 0 && a < act_dim && act_group[static_cast<std::size_t>(a)] < 0,
+                   "factored policy: action dim " + std::to_string(a) +
+                       " is outside the action or in two factors");
+      act_group[static_cast<std::size_t>(a)] = f;
+    }
+  }
+  for (Index a = 0; a < act_dim; ++a)
+    POSA_REQUIRE(act_group[static_cast<std::size_t>(a)] >= 0,
+                 "factored policy: action dim " + std::to_string(a) + " is in no factor");
+  const auto& sizes = net.layer_sizes();
+  for (Index l = 1; l + 1 < static_cast<Index>(sizes.size()); ++l)
+    POSA_REQUIRE(sizes[static_cast<std::size_t>(l)] >= groups,
+                 "factored policy: hidden layer " + std::to_string(l) + " has " +
+                     std::to_string(sizes[static_cast<std::size_t>(l)]) + " units for " +
+                     std::to_string(groups) + " factors (needs at least one per factor)");
+  VectorT<T> mask = VectorT<T>::Ones(net.num_params());
+  for (Index l = 0; l < net.num_layers(); ++l) {
+    auto w = net.weight(mask.data(), l);
+    const bool first = l == 0, last = l + 1 == net.num_layers();
+    for (Index j = 0; j < w.cols(); ++j) {
+      const Index from =
+          first ? obs_group[static_cast<std::size_t>(j)] : unit_group(j, w.cols(), groups);
+      for (Index i = 0; i < w.rows(); ++i) {
+        const Index to =
+            last ? act_group[static_cast<std::size_t>(i)] : unit_group(i, w.rows(), groups);
+        if (from != to) w(i, j) = T(0);
+      }
+    }
+  }
+  return mask;
+}
+
+// params *= mask over the mean network, each weight row scaled back to the
+// Euclidean norm it had before (so the masked orthogonal init keeps its
+// gains); a row the mask empties stays zero.
+template <class T>
+void mask_preserving_row_norms(const nn::MlpT<T>& net, const VectorT<T>& mask, T* params) {
+  for (Index l = 0; l < net.num_layers(); ++l) {
+    auto w = net.weight(params, l);
+    const auto m = net.weight(mask.data(), l);
+    for (Index i = 0; i < w.rows(); ++i) {
+      const T before = w.row(i).norm();
+      w.row(i) = w.row(i).cwiseProduct(m.row(i));
+      const T after = w.row(i).norm();
+      if (after > T(0)) w.row(i) *= before / after;
+    }
+  }
+}
+
 }  // namespace
 
 constexpr NamedValue<Covariance> kCovariances[] = {{Covariance::kDiag, "diag"},
@@ -27,6 +97,8 @@ GaussianPolicyT<T>::GaussianPolicyT(const GaussianPolicyConfig& config, Partitio
                    " dims but the action has " + std::to_string(config.act_dim));
   params_ = Vec::Zero(net_.num_params() + config.act_dim * config.act_dim);
   update_free_mask();
+  if (!config.mean_factors.empty())
+    mean_mask_ = factored_mask<T>(net_, config.mean_factors, config.obs_dim, config.act_dim);
 }
 
 template <class T>
@@ -53,6 +125,7 @@ template <class T>
 void GaussianPolicyT<T>::init(Rng& rng) {
   net_.init_orthogonal(params_.data(), rng, static_cast<T>(config_.hidden_gain),
                        static_cast<T>(config_.output_gain));
+  if (mean_mask_.size() > 0) mask_preserving_row_norms(net_, mean_mask_, params_.data());
   auto c = cov_params();
   c.setZero();
   c.diagonal().setConstant(static_cast<T>(config_.init_log_std));
@@ -199,6 +272,10 @@ void GaussianPolicyT<T>::backward(const Eigen::Ref<const Mat>& obs, Workspace& w
   const auto c = cov_params();
   for (Index i = 0; i < m; ++i) grad_c(i, i) += ws.grad_l(i, i) * std::exp(c(i, i)) + up.entropy;
   net_.backward(params_.data(), obs, ws.net, ws.grad_mean, grad);
+  if (mean_mask_.size() > 0) {
+    Eigen::Map<Vec> g(grad, mean_mask_.size());
+    g.array() *= mean_mask_.array();
+  }
 }
 
 template <class T>

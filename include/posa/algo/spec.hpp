@@ -88,6 +88,10 @@ using Strings = std::vector<std::string>;
   X(value_hidden, Sizes, (Sizes{64, 64}), "", positive(), "value hidden layer sizes")              \
   X(activation, nn::Activation, nn::Activation::kTanh, "", any(), "hidden activation: tanh or relu") \
   X(init_log_std, double, 0.0, "", any(), "initial log standard deviation of the policy")         \
+  X(policy_factored, bool, false, "", any(),                                                       \
+    "oracle ablation: each of the task's true action blocks gets a mean that sees only its own "   \
+    "observation dims (tasks that know them: PointMass, composites), the hidden units split "      \
+    "evenly among the blocks")                                                                     \
   /* the estimator (docs/ESTIMATORS.md); unset: the preset's choice */                             \
   X(subspaces, std::optional<estimator::Subspaces>, std::nullopt, "", any(),                       \
     "action blocks K: a number, auto (learned K) or true (the task's known partition); "           \

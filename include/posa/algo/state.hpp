@@ -85,9 +85,11 @@ struct TrainState {
 };
 
 // A fresh state for a resolved specification: networks initialised from
-// the seed (the same on every rank), rank `rank`'s random stream.
+// the seed (the same on every rank), rank `rank`'s random stream;
+// `mean_factors` factor the policy's mean network (policy_factored).
 TrainState initial_state(const RunSpec& spec, const estimator::EstimatorSpec& estimator,
-                         Index obs_dim, Index act_dim, const Partition& partition, int rank);
+                         Index obs_dim, Index act_dim, const Partition& partition, int rank,
+                         std::vector<policy::MeanFactor> mean_factors = {});
 
 // Reads (ByteReader) or writes (ByteWriter) the state's parts in one order.
 class Transfer {

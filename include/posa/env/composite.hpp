@@ -34,6 +34,10 @@ class CompositeEnv final : public Env {
     return copies_.front()->default_discount();
   }
   [[nodiscard]] std::optional<Partition> true_partition() const override { return partition_; }
+  // Each copy's blocks see the copy's observation: its own observation
+  // blocks, shifted, or its whole slice when the copy is one block; none
+  // when a copy has several blocks but no observation blocks.
+  [[nodiscard]] std::optional<std::vector<std::vector<int>>> observation_blocks() const override;
   [[nodiscard]] std::string model_xml() const override { return copies_.front()->model_xml(); }
   // The copies' views in copy order.
   [[nodiscard]] std::vector<RenderView> render_views() override;

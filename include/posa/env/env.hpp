@@ -50,6 +50,13 @@ class Env {
   [[nodiscard]] virtual int horizon() const = 0;
   // The action blocks that truly interact, where the task knows them.
   [[nodiscard]] virtual std::optional<Partition> true_partition() const { return std::nullopt; }
+  // For each block of true_partition(), in its order, the observation dims
+  // that the block's agent (or copy) sees, where the task knows them: the
+  // factored policy (the policy_factored setting) gives each block's mean
+  // only these inputs.
+  [[nodiscard]] virtual std::optional<std::vector<std::vector<int>>> observation_blocks() const {
+    return std::nullopt;
+  }
   // The discount the trainer uses unless told otherwise. Tasks whose actions
   // affect only their own step's reward (contextual bandits) say 0: any
   // other discount adds later steps' rewards, which the action cannot

@@ -31,8 +31,8 @@
 
 namespace posa::env {
 
-// 2: Env::render_views.
-inline constexpr int kEnvPluginAbi = 2;
+// 2: Env::render_views. 3: Env::observation_blocks.
+inline constexpr int kEnvPluginAbi = 3;
 
 // Loads the plugin at `path` and runs its registration, once per file and
 // process (a second load of the same file does nothing). One-line Errors

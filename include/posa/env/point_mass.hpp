@@ -59,6 +59,8 @@ class PointMassEnv final : public Env {
   [[nodiscard]] int horizon() const override { return spec_.horizon; }
   // One block {2i, 2i+1} per agent.
   [[nodiscard]] std::optional<Partition> true_partition() const override;
+  // Agent i's block sees its own five values, {5i, ..., 5i + 4}.
+  [[nodiscard]] std::optional<std::vector<std::vector<int>>> observation_blocks() const override;
   void reset(std::uint64_t seed, std::span<double> obs) override;
   // An Error before the first reset() and after the episode's last step.
   StepResult step(std::span<const double> action, std::span<double> obs) override;

@@ -28,6 +28,14 @@ Covariance parse_covariance(const std::string& name);  // "diag" or "block"
 const char* covariance_name(Covariance c);
 std::span<const NamedValue<Covariance>> all_names(Covariance);
 
+// One factor of a factored mean network: the action dims whose mean sees
+// only the observation dims `obs` (the oracle ablation of a task that knows
+// its blocks, docs/ESTIMATORS.md, "The factored policy").
+struct MeanFactor {
+  std::vector<int> obs;
+  std::vector<int> act;
+};
+
 struct GaussianPolicyConfig {
   Index obs_dim = 0;
   Index act_dim = 0;
@@ -37,6 +45,19 @@ struct GaussianPolicyConfig {
   double init_log_std = 0.0;
   double hidden_gain = 1.4142135623730951;  // sqrt(2)
   double output_gain = 0.01;
+  // Empty: a dense mean network. Otherwise a partition of the action dims
+  // into factors: every hidden layer's units are split into as many
+  // contiguous groups (sizes differing by at most one; each layer needs at
+  // least one unit per factor), group f's first-layer units see only
+  // factors[f].obs (an observation dim in no factor reaches no mean), its
+  // later units only group f of the layer before, and
+  // the means of factors[f].act only group f of the last hidden layer. The
+  // weights across factors are zero from init() on and their gradients are
+  // zeroed by backward(), so they stay zero under any optimiser that keeps a
+  // parameter with a zero gradient and zero moments where it is (Adam
+  // without weight decay). Forward passes, checkpoints and the C export
+  // are those of the dense network.
+  std::vector<MeanFactor> mean_factors;
 };
 
 template <class T>
@@ -84,9 +105,13 @@ class GaussianPolicyT {
   [[nodiscard]] Eigen::Map<const Mat> cov_params() const;
   // Whether C(i, j) is a free parameter under the current partition.
   [[nodiscard]] bool is_free(Index i, Index j) const { return free_(i, j) != T(0); }
+  // 1 for each mean-network parameter a factored network keeps, 0 for the
+  // weights across factors (empty for a dense network).
+  [[nodiscard]] const Vec& mean_mask() const { return mean_mask_; }
 
   // Orthogonal mean network (hidden_gain, output_gain), log L_ii = init_log_std,
-  // off-diagonal entries zero.
+  // off-diagonal entries zero. A factored network's weights are masked and
+  // each row rescaled to the norm it had before the mask.
   void init(Rng& rng);
 
   // Changes the partition: entries of L that now cross blocks are set to
@@ -135,7 +160,8 @@ class GaussianPolicyT {
   Partition partition_;
   nn::MlpT<T> net_;
   Vec params_;
-  Mat free_;  // 1 where C(i, j) with i > j is a free parameter, else 0
+  Mat free_;       // 1 where C(i, j) with i > j is a free parameter, else 0
+  Vec mean_mask_;  // see mean_mask()
 };
 
 using GaussianPolicy = GaussianPolicyT<Scalar>;
