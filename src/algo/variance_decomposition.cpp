@@ -1,0 +1,869 @@
+// The nested variance decomposition (variance_decomposition.hpp has the
+// design and the estimators' formulas).
+#include "posa/algo/variance_decomposition.hpp"
+
+#include <algorithm>
+#include <array>
+#include <chrono>
+#include <cmath>
+#include <numeric>
+#include <span>
+#include <utility>
+
+#include "posa/algo/saved_policy.hpp"
+#include "posa/algo/task.hpp"
+#include "posa/core/error.hpp"
+#include "posa/core/thread_pool.hpp"
+#include "posa/critic/wide_deep.hpp"
+#include "posa/estimator/action_value.hpp"
+#include "posa/estimator/baselines.hpp"
+#include "posa/estimator/policy_gradient.hpp"
+#include "posa/io/bytes.hpp"
+#include "posa/io/checkpoint.hpp"
+#include "posa/partition/split.hpp"
+
+namespace posa::algo {
+namespace {
+
+// Random streams: a tag in the high bits, the state's (or rollout's) index
+// in the low ones, so that every draw has its own stream.
+constexpr std::uint64_t kWarmupStream = 0xDC01ULL << 40;
+constexpr std::uint64_t kReferenceStream = 0xDC02ULL << 40;
+constexpr std::uint64_t kStateStream = 0xDC03ULL << 40;
+constexpr std::uint64_t kActionStream = 0xDC04ULL << 40;
+constexpr std::uint64_t kContinuationStream = 0xDC05ULL << 40;
+constexpr std::uint64_t kFitStream = 0xDC06ULL << 40;
+constexpr std::uint64_t kBootstrapStream = 0xDC07ULL << 40;
+constexpr int kReferenceRollouts = 8;
+constexpr double kAdvEpsilon = 1e-8;     // as training's advantage normalisation
+constexpr double kRewardEpsilon = 1e-8;  // as env::RewardScaler's default
+
+using Clock = std::chrono::steady_clock;
+
+std::span<double> span_of(VectorD& v) {
+  return {v.data(), static_cast<size_t>(v.size())};
+}
+std::span<const double> span_of(const VectorD& v) {
+  return {v.data(), static_cast<size_t>(v.size())};
+}
+
+// The run's frozen observation normaliser.
+struct Observer {
+  bool normalize = false;
+  env::ObsNormalizer norm;
+  void operator()(const Eigen::Ref<const MatrixD>& raw, Matrix& out) {
+    if (normalize) {
+      norm.normalize(raw, out, false);
+    } else {
+      out = raw.cast<Scalar>();
+    }
+  }
+};
+
+// The run's frozen reward scaler: r / sqrt(var(return) + eps), clipped.
+struct RewardScale {
+  bool scale = false;
+  double sd = 1.0, clip = 10.0;
+  [[nodiscard]] double operator()(double r) const {
+    return scale ? std::clamp(r / sd, -clip, clip) : r;
+  }
+};
+
+// Everything the measurement reads, shared (read only) by the workers.
+struct Setup {
+  const RunSpec& spec;
+  const DecompositionConfig& config;
+  const env::EnvFactory& make_env;
+  const policy::GaussianPolicy& policy;
+  const ValueModel& value;
+  Observer observer;
+  RewardScale reward;
+  double gamma = 0.0, lambda = 0.0;
+  int horizon = 1;
+};
+
+// One thread's environments and buffers.
+struct Worker {
+  std::unique_ptr<env::Env> walker;               // visitation rollouts
+  std::vector<std::unique_ptr<env::Env>> copies;  // the A T continuations of a state
+  Observer observe;
+  policy::GaussianPolicy::Workspace pws;  // batches of one
+  nn::Mlp::Cache value_cache;             // batches of one
+  VectorD raw, act_d;
+  Matrix obs1, act1, xi1;
+  long env_steps = 0;
+};
+
+Worker make_worker(const Setup& s, int copies) {
+  Worker w;
+  w.walker = s.make_env();
+  for (int c = 0; c < copies; ++c) w.copies.push_back(s.make_env());
+  w.observe = s.observer;
+  w.raw.resize(w.walker->obs_dim());
+  w.act_d.resize(w.walker->act_dim());
+  return w;
+}
+
+double value_of(const Setup& s, Worker& w, const Matrix& obs) {
+  return static_cast<double>(s.value.net.forward(s.value.params.data(), obs, w.value_cache)(0, 0));
+}
+
+// One step of the policy from w.raw on the walker; resets after an episode end.
+env::StepResult walk_step(const Setup& s, Worker& w, Rng& rng) {
+  w.observe(w.raw, w.obs1);
+  s.policy.sample(w.obs1, rng, w.act1, w.xi1, w.pws);
+  w.act_d = w.act1.col(0).cast<double>();
+  const env::StepResult r = w.walker->step(span_of(std::as_const(w.act_d)), span_of(w.raw));
+  ++w.env_steps;
+  return r;
+}
+
+// A rollout from a reset with a burn-in of U[0, horizon) steps: the
+// walker is left at a state of the policy's visitation.
+void burn_in(const Setup& s, Worker& w, Rng& rng) {
+  w.walker->reset(rng.next_u64(), span_of(w.raw));
+  const auto steps = static_cast<long>(rng.below(static_cast<std::uint64_t>(w.walker->horizon())));
+  for (long t = 0; t < steps; ++t) {
+    const env::StepResult r = walk_step(s, w, rng);
+    if (r.terminated || r.truncated) w.walker->reset(rng.next_u64(), span_of(w.raw));
+  }
+}
+
+// ---- the reference batch -------------------------------------------------
+
+// Samples drawn like the states, with their raw GAE advantages: the
+// advantages' scale, and the critic's data when it is fitted.
+struct ReferenceBatch {
+  Matrix obs, act;  // as the policy saw them
+  VectorD adv;      // raw GAE advantages
+};
+
+void reference_rollout(const Setup& s, Worker& w, int r, Index steps, Index col,
+                       ReferenceBatch& out) {
+  Rng rng(s.config.seed, kReferenceStream + static_cast<std::uint64_t>(r));
+  burn_in(s, w, rng);
+  VectorD reward(steps), v(steps), v_next(steps);
+  std::vector<std::uint8_t> term(static_cast<size_t>(steps)), done(term.size());
+  for (Index t = 0; t < steps; ++t) {
+    w.observe(w.raw, w.obs1);
+    out.obs.col(col + t) = w.obs1.col(0);
+    v(t) = value_of(s, w, w.obs1);
+    const env::StepResult step = walk_step(s, w, rng);
+    out.act.col(col + t) = w.act1.col(0);
+    reward(t) = s.reward(step.reward);
+    term[static_cast<size_t>(t)] = step.terminated ? 1 : 0;
+    done[static_cast<size_t>(t)] = (step.terminated || step.truncated) ? 1 : 0;
+    w.observe(w.raw, w.obs1);
+    v_next(t) = value_of(s, w, w.obs1);
+    if (step.terminated || step.truncated) w.walker->reset(rng.next_u64(), span_of(w.raw));
+  }
+  // GAE backwards, the trace cut at episode ends; the last step bootstraps.
+  double next = 0.0;
+  for (Index t = steps - 1; t >= 0; --t) {
+    const auto tt = static_cast<size_t>(t);
+    const double delta = reward(t) + s.gamma * (term[tt] != 0 ? 0.0 : v_next(t)) - v(t);
+    next = delta + s.gamma * s.lambda * (done[tt] != 0 ? 0.0 : next);
+    out.adv(col + t) = next;
+  }
+}
+
+ReferenceBatch reference_batch(const Setup& s, std::vector<Worker>& workers, ThreadPool& pool) {
+  const int rollouts = std::min(kReferenceRollouts, s.config.reference_steps);
+  const Index per = s.config.reference_steps / rollouts;
+  ReferenceBatch b{Matrix(s.policy.obs_dim(), per * rollouts),
+                   Matrix(s.policy.act_dim(), per * rollouts), VectorD(per * rollouts)};
+  const int threads = static_cast<int>(workers.size());
+  pool.run(threads, [&](int t) {
+    for (int r = t; r < rollouts; r += threads)
+      reference_rollout(s, workers[static_cast<size_t>(t)], r, per, r * per, b);
+  });
+  return b;
+}
+
+// ---- a fresh policy's normalisers ----------------------------------------
+
+// One batch of the run's environments with the normalisers updating, as
+// the first iteration of training would collect it; then they are frozen.
+void warm_up_normalisers(const RunSpec& spec, const env::EnvFactory& make_env,
+                         const policy::GaussianPolicy& pi, std::uint64_t seed,
+                         env::ObsNormalizer& norm, env::RewardScaler& scaler, long& env_steps) {
+  std::vector<std::unique_ptr<env::Env>> envs;
+  for (int e = 0; e < spec.envs; ++e) envs.push_back(make_env());
+  const Index obs_dim = envs[0]->obs_dim();
+  Rng rng(seed, kWarmupStream);
+  MatrixD raw(obs_dim, spec.envs);
+  for (Index e = 0; e < spec.envs; ++e)
+    envs[static_cast<size_t>(e)]->reset(rng.next_u64(),
+                                        {raw.col(e).data(), static_cast<size_t>(obs_dim)});
+  Matrix obs, act, xi;
+  policy::GaussianPolicy::Workspace ws;
+  VectorD a(envs[0]->act_dim()), rewards(spec.envs), scaled(spec.envs), o(obs_dim);
+  std::vector<std::uint8_t> dones(static_cast<size_t>(spec.envs));
+  for (int t = 0; t < spec.steps_per_env(); ++t) {
+    if (spec.normalize_obs) {
+      norm.normalize(raw, obs, true);
+    } else {
+      obs = raw.cast<Scalar>();
+    }
+    pi.sample(obs, rng, act, xi, ws);
+    for (Index e = 0; e < spec.envs; ++e) {
+      a = act.col(e).cast<double>();
+      const env::StepResult r =
+          envs[static_cast<size_t>(e)]->step(span_of(std::as_const(a)), span_of(o));
+      ++env_steps;
+      rewards(e) = r.reward;
+      dones[static_cast<size_t>(e)] = (r.terminated || r.truncated) ? 1 : 0;
+      if (dones[static_cast<size_t>(e)] != 0)
+        envs[static_cast<size_t>(e)]->reset(rng.next_u64(), span_of(o));
+      raw.col(e) = o;
+    }
+    if (spec.scale_reward) scaler.scale(rewards, dones, scaled, true);
+  }
+}
+
+// ---- the critic and the presets' partitions --------------------------------
+
+struct CriticSource {
+  std::string kind = "none";  // none, run, fitted
+  const critic::WideDeepCritic* net = nullptr;
+  const Vector* params = nullptr;
+  double scale = 1.0;  // c of c Q
+  std::unique_ptr<critic::WideDeepCritic> fitted_net;
+  Vector fitted_params;
+};
+
+critic::WideDeepConfig critic_config(const RunSpec& spec, Index obs_dim, Index act_dim) {
+  critic::WideDeepConfig c;
+  c.obs_dim = obs_dim;
+  c.act_dim = act_dim;
+  c.state_hidden = {spec.critic_hidden.begin(), spec.critic_hidden.end()};
+  c.deep_hidden = c.state_hidden;
+  c.n_fm = spec.critic_fm;
+  c.activation = spec.activation;
+  return c;
+}
+
+// Least squares of the targets on the critic's predictions, clipped to [0, 1].
+double regression_coefficient(const VectorD& target, const estimator::RowVector& q) {
+  const auto a = target.array();
+  const auto p = q.transpose().cast<double>().array();
+  const double cov = (a * p).mean() - a.mean() * p.mean();
+  const double var = p.square().mean() - p.mean() * p.mean();
+  return var > 0 ? std::clamp(cov / var, 0.0, 1.0) : 0.0;
+}
+
+// A wide & deep critic fitted on the reference batch (never the measured
+// samples), stopping early on its last critic_holdout share; c from the
+// held-out samples.
+void fit_critic(const RunSpec& spec, const DecompositionConfig& config, const ReferenceBatch& ref,
+                const VectorD& target, ThreadPool& pool, CriticSource& c) {
+  const Index n = ref.obs.cols();
+  c.fitted_net =
+      std::make_unique<critic::WideDeepCritic>(critic_config(spec, ref.obs.rows(), ref.act.rows()));
+  c.fitted_params.setZero(c.fitted_net->num_params());
+  Rng rng(config.seed, kFitStream);
+  c.fitted_net->init(c.fitted_params.data(), rng);
+  nn::Adam adam(c.fitted_net->num_params(),
+                {.epsilon = spec.adam_epsilon, .weight_decay = spec.critic_weight_decay});
+  critic::CriticFitter fitter(*c.fitted_net, {.epochs = config.fit_epochs,
+                                              .minibatches = spec.critic_minibatches,
+                                              .learning_rate = spec.critic_lr});
+  fitter.use_pool(&pool);
+  const Vector y = target.cast<Scalar>();
+  const Index held =
+      std::clamp<Index>(std::lround(std::max(spec.critic_holdout, 0.1) * n), 1, n / 2);
+  const Index fit = n - held;
+  fitter.fit_early_stopping(c.fitted_params, adam, ref.obs.leftCols(fit), ref.act.leftCols(fit),
+                            y.head(fit), ref.obs.rightCols(held), ref.act.rightCols(held),
+                            y.tail(held), rng);
+  c.kind = "fitted";
+  c.net = c.fitted_net.get();
+  c.params = &c.fitted_params;
+  if (spec.critic_shrink) {
+    estimator::CriticActionValue q(*c.net, *c.params);
+    estimator::RowVector pred;
+    q.value(ref.obs.rightCols(held), ref.act.rightCols(held), pred);
+    c.scale = regression_coefficient(target.tail(held), pred);
+  }
+}
+
+// A preset as measured: its estimator, its partition and the baselines' one.
+struct PresetPlan {
+  estimator::Preset preset;
+  estimator::EstimatorSpec spec;
+  Partition partition;  // the preset's
+  Partition joined;     // joined with the covariance's blocks: the baselines'
+  std::string source;
+  std::unique_ptr<policy::GaussianPolicy> policy;  // the measured policy under `joined`
+  [[nodiscard]] bool has_baseline() const { return spec.baseline != estimator::Baseline::kNone; }
+};
+
+// Dims in one block of `part`, or linked by a free covariance entry of pi,
+// in one block.
+Partition join_with_covariance(const Partition& part, const policy::GaussianPolicy& pi) {
+  const int m = part.num_dims();
+  std::vector<int> root(static_cast<size_t>(m));
+  std::iota(root.begin(), root.end(), 0);
+  auto find = [&](int x) {
+    while (root[static_cast<size_t>(x)] != x) x = root[static_cast<size_t>(x)];
+    return x;
+  };
+  auto unite = [&](int a, int b) { root[static_cast<size_t>(find(a))] = find(b); };
+  for (int i = 0; i < m; ++i)
+    for (int j = 0; j < i; ++j)
+      if (part.same_block(i, j) || pi.is_free(i, j)) unite(i, j);
+  std::vector<int> labels(static_cast<size_t>(m));
+  for (int i = 0; i < m; ++i) labels[static_cast<size_t>(i)] = find(i);
+  return Partition::from_labels(labels);
+}
+
+PresetPlan plan_preset(estimator::Preset preset, const DecompositionSubject& subject,
+                       const DecompositionConfig& config, const ReferenceBatch& ref,
+                       CriticSource& critic, const std::optional<Partition>& true_partition) {
+  const Trainer& tr = *subject.trainer;
+  const int m = static_cast<int>(tr.policy().act_dim());
+  PresetPlan p{
+      .preset = preset,
+      .spec = estimator::resolve_estimator(preset, config.subspaces, std::nullopt, std::nullopt, m),
+      .partition = Partition::single_block(m),
+      .joined = Partition::single_block(m),
+      .source = "fixed",
+      .policy = nullptr};
+  if (p.spec.source == estimator::PartitionSource::kLearned) {
+    const estimator::EstimatorSpec& run = tr.estimator();
+    if (!subject.fresh && run.source == estimator::PartitionSource::kLearned &&
+        run.subspaces == p.spec.subspaces) {
+      p.partition = tr.policy().partition();
+      p.source = "run";
+    } else {
+      estimator::CriticActionValue q(*critic.net, *critic.params, tr.spec().partition_statistic);
+      MatrixD h;
+      q.hessian_statistic(ref.obs, ref.act, h);
+      const int k = p.spec.fixed_k > 0 ? p.spec.fixed_k
+                                       : partition::auto_k(h, tr.spec().partition_tau,
+                                                           tr.spec().partition_auto_rule);
+      p.partition = partition::split(h, k, tr.spec().partition_method);
+      p.source = "learned";
+    }
+  } else {
+    p.partition = estimator::initial_partition(p.spec, m, true_partition, tr.spec().env);
+    if (p.spec.source == estimator::PartitionSource::kTrue) p.source = "true";
+  }
+  p.joined = join_with_covariance(p.partition, tr.policy());
+  p.policy = std::make_unique<policy::GaussianPolicy>(tr.policy().config(), p.joined);
+  p.policy->params() = tr.policy().params();
+  return p;
+}
+
+// 1 for the measured policy's free parameters (its mean network, log-stds
+// and free covariance entries), 0 elsewhere.
+VectorD free_parameter_mask(const policy::GaussianPolicy& pi) {
+  const Index m = pi.act_dim();
+  VectorD mask = VectorD::Ones(pi.num_params());
+  const Index cov = pi.num_params() - m * m;
+  for (Index j = 0; j < m; ++j)
+    for (Index i = 0; i < m; ++i)
+      if (i != j && !pi.is_free(i, j)) mask(cov + j * m + i) = 0.0;
+  return mask;
+}
+
+// ---- one state -------------------------------------------------------------
+
+// Per state and preset: the action and noise estimates, and the state's
+// mean gradient (a row of the preset's matrix).
+struct StateResults {
+  std::vector<double> trajectory;                  // S
+  std::vector<std::vector<double>> action, noise;  // preset x S
+  std::vector<MatrixD> mean_grad;                  // preset: S x P
+};
+
+// The buffers of one state's measurement.
+struct StateScratch {
+  std::vector<std::uint8_t> saved;
+  MatrixD raw_batch;  // obs_dim x A T
+  Matrix obs_rep, act, xi, mean, act1, obs_batch, act_batch, xi_batch, factor, logp1, ones, adv1,
+      xi_col, qgrad1, baselines, qgrad;
+  std::vector<Rng> noise;  // a stream per continuation
+  VectorD adv, coef, v_prev, ahat;
+  std::vector<std::uint8_t> alive, dones;
+  VectorD a;
+  Vector grad;
+  policy::GaussianPolicy::Workspace actions_ws, batch_ws;  // A and A T columns
+  nn::Mlp::Cache batch_value_cache;
+  MatrixD u, w, gbar_j, e;
+  VectorD gbar, tmp;
+  estimator::PolicyGradientWorkspace pg;
+  estimator::BaselineWorkspace bws;
+  policy::GaussianPolicy::Workspace lws;
+};
+
+// The raw GAE advantage of the first step of every continuation
+// (column c = j T + k) into sc.adv.
+void continue_from_state(const Setup& s, Worker& w, int i, StateScratch& sc) {
+  const int A = s.config.actions, T = s.config.continuations, n = A * T;
+  const Index m = s.policy.act_dim();
+  for (int c = 0; c < n; ++c) {
+    io::ByteReader in(sc.saved, "saved state");
+    w.copies[static_cast<size_t>(c)]->load_state(in);
+    sc.noise[static_cast<size_t>(c)] =
+        Rng(s.config.seed, kContinuationStream + (static_cast<std::uint64_t>(i) << 20) +
+                               static_cast<std::uint64_t>(c % T));
+    sc.act_batch.col(c) = sc.act.col(c / T);
+  }
+  const double v0 = value_of(s, w, w.obs1);
+  sc.v_prev.setConstant(n, v0);
+  sc.adv.setZero(n);
+  sc.coef.setOnes(n);
+  std::fill(sc.alive.begin(), sc.alive.end(), std::uint8_t{1});
+  for (int t = 0; t < s.horizon; ++t) {
+    for (int c = 0; c < n; ++c) {
+      if (sc.alive[static_cast<size_t>(c)] == 0) continue;
+      sc.a = sc.act_batch.col(c).cast<double>();
+      const env::StepResult r = w.copies[static_cast<size_t>(c)]->step(
+          span_of(std::as_const(sc.a)),
+          {sc.raw_batch.col(c).data(), static_cast<size_t>(sc.raw_batch.rows())});
+      ++w.env_steps;
+      sc.adv(c) += sc.coef(c) * (s.reward(r.reward) - sc.v_prev(c));  // the rest after V(o_{t+1})
+      sc.dones[static_cast<size_t>(c)] = r.terminated ? 2 : (r.truncated ? 1 : 0);
+    }
+    w.observe(sc.raw_batch, sc.obs_batch);
+    const Matrix& v =
+        s.value.net.forward(s.value.params.data(), sc.obs_batch, sc.batch_value_cache);
+    for (int c = 0; c < n; ++c) {
+      const auto cc = static_cast<size_t>(c);
+      if (sc.alive[cc] == 0) continue;
+      const double vn = v(0, c);
+      if (sc.dones[cc] != 2) sc.adv(c) += sc.coef(c) * s.gamma * vn;
+      sc.coef(c) *= s.gamma * s.lambda;
+      sc.v_prev(c) = vn;
+      if (sc.dones[cc] != 0) sc.alive[cc] = 0;
+    }
+    if (t + 1 == s.horizon) break;
+    // The policy's next actions, continuation c's noise from its own stream.
+    s.policy.mean(sc.obs_batch, sc.batch_ws);
+    for (int c = 0; c < n; ++c)
+      for (Index d = 0; d < m; ++d)
+        sc.xi_batch(d, c) = static_cast<Scalar>(sc.noise[static_cast<size_t>(c)].normal());
+    sc.act_batch = sc.batch_ws.mean;
+    sc.act_batch.noalias() += sc.factor * sc.xi_batch;
+  }
+}
+
+// -grad of the surrogate for one sample (obs1, act1) under pi with per-block
+// advantages adv (K x 1) and, for stein, xi and dQ/da: the sample's
+// gradient of the objective, masked to the measured parameters.
+void sample_gradient(const policy::GaussianPolicy& pi, const Setup& s, StateScratch& sc,
+                     const Matrix& obs1, const Matrix& act1, const Matrix& adv, const Matrix* xi,
+                     const Matrix* qgrad, const VectorD& mask, Eigen::Ref<VectorD> out) {
+  pi.log_prob_blocks(obs1, act1, sc.logp1, sc.lws);
+  sc.grad.setZero(pi.num_params());
+  estimator::policy_gradient(
+      pi,
+      {.obs = &obs1, .act = &act1, .logp_old = &sc.logp1, .adv = &adv, .xi = xi, .qgrad = qgrad},
+      s.spec.clip, Scalar(1), Scalar(0), sc.pg, sc.grad.data());
+  out = -(sc.grad.cast<double>().array() * mask.array()).matrix();
+}
+
+struct Measured {
+  const std::vector<PresetPlan>& plans;
+  const CriticSource& critic;
+  const VectorD& mask;
+  double adv_mean = 0.0, adv_std = 1.0;
+};
+
+// The two-way estimates of state i for every preset.
+void state_estimates(const Setup& s, const Measured& ms, Worker& w, int i, StateScratch& sc,
+                     std::unique_ptr<estimator::ActionValue>& q, StateResults& out) {
+  const int A = s.config.actions, T = s.config.continuations;
+  const double dA = A, dT = T;
+  const Index P = s.policy.num_params();
+  // Ahat (A x T) and its deviations from each action's mean.
+  sc.ahat = (sc.adv.array() - ms.adv_mean) / (ms.adv_std + kAdvEpsilon);
+  const Eigen::Map<const MatrixD> ahat(sc.ahat.data(), T, A);  // column j: action j's T values
+  sc.u.resize(P, A);
+  sc.ones.setOnes(s.policy.partition().num_blocks(), 1);
+  for (int j = 0; j < A; ++j) {
+    sc.act1 = sc.act.col(j);
+    sample_gradient(s.policy, s, sc, w.obs1, sc.act1, sc.ones, nullptr, nullptr, ms.mask,
+                    sc.u.col(j));
+  }
+  double traj = 0.0;
+  sc.e.setZero(P, T);
+  for (int j = 0; j < A; ++j) {
+    const double mean_j = ahat.col(j).mean();
+    double ss = 0.0;
+    for (int k = 0; k < T; ++k) {
+      const double d = ahat(k, j) - mean_j;
+      ss += d * d;
+      sc.e.col(k) += (d / dA) * sc.u.col(j);
+    }
+    traj += sc.u.col(j).squaredNorm() * ss;
+  }
+  traj /= dA * (dT - 1.0);
+  double q_ab = 0.0;
+  for (int j = 0; j < A; ++j) {
+    const double mean_j = ahat.col(j).mean();
+    for (int k = 0; k < T; ++k)
+      q_ab += ((ahat(k, j) - mean_j) * sc.u.col(j) - sc.e.col(k)).squaredNorm();
+  }
+  const double ms_b = dA / (dT - 1.0) * sc.e.colwise().squaredNorm().sum();
+  const double ms_ab = q_ab / ((dA - 1.0) * (dT - 1.0));
+  out.trajectory[static_cast<size_t>(i)] = traj;
+  for (size_t p = 0; p < ms.plans.size(); ++p) {
+    const PresetPlan& plan = ms.plans[p];
+    sc.w.setZero(P, A);
+    if (plan.has_baseline()) {
+      const bool stein = plan.spec.baseline == estimator::Baseline::kStein;
+      estimator::compute_baselines(*q, plan.spec.baseline, plan.joined, sc.obs_rep, sc.act, sc.mean,
+                                   sc.baselines, stein ? &sc.qgrad : nullptr, sc.bws);
+      const auto c = static_cast<Scalar>(ms.critic.scale);
+      for (int j = 0; j < A; ++j) {
+        sc.act1 = sc.act.col(j);
+        sc.adv1 = -c * sc.baselines.col(j);
+        if (stein) {
+          sc.xi_col = sc.xi.col(j);
+          sc.qgrad1 = c * sc.qgrad.col(j);
+        }
+        sample_gradient(*plan.policy, s, sc, w.obs1, sc.act1, sc.adv1, stein ? &sc.xi_col : nullptr,
+                        stein ? &sc.qgrad1 : nullptr, ms.mask, sc.w.col(j));
+      }
+    }
+    sc.gbar_j = sc.w;
+    for (int j = 0; j < A; ++j) sc.gbar_j.col(j) += ahat.col(j).mean() * sc.u.col(j);
+    sc.gbar = sc.gbar_j.rowwise().mean();
+    const double ms_a =
+        dT / (dA - 1.0) * (sc.gbar_j.colwise() - sc.gbar).colwise().squaredNorm().sum();
+    if (s.config.skip_noise_correction) {
+      out.action[p][static_cast<size_t>(i)] = ms_a / dT;
+      out.noise[p][static_cast<size_t>(i)] = 0.0;
+    } else {
+      out.action[p][static_cast<size_t>(i)] = (ms_a - ms_ab) / dT;
+      out.noise[p][static_cast<size_t>(i)] = (ms_a + ms_b - ms_ab) / (dA * dT);
+    }
+    out.mean_grad[p].row(i) = sc.gbar.transpose();
+  }
+}
+
+void measure_state(const Setup& s, const Measured& ms, Worker& w, int i, StateScratch& sc,
+                   std::unique_ptr<estimator::ActionValue>& q, StateResults& out) {
+  const int A = s.config.actions;
+  Rng walk(s.config.seed, kStateStream + static_cast<std::uint64_t>(i));
+  burn_in(s, w, walk);
+  io::ByteWriter saved;
+  w.walker->save_state(saved);
+  sc.saved = saved.take();
+  w.observe(w.raw, w.obs1);
+  sc.obs_rep = w.obs1.replicate(1, A);
+  Rng actions(s.config.seed, kActionStream + static_cast<std::uint64_t>(i));
+  s.policy.sample(sc.obs_rep, actions, sc.act, sc.xi, sc.actions_ws);
+  sc.mean = sc.actions_ws.mean;
+  continue_from_state(s, w, i, sc);
+  state_estimates(s, ms, w, i, sc, q, out);
+}
+
+StateScratch make_scratch(const Setup& s) {
+  const int n = s.config.actions * s.config.continuations;
+  StateScratch sc;
+  sc.raw_batch.setZero(s.policy.obs_dim(), n);
+  sc.act_batch.resize(s.policy.act_dim(), n);
+  sc.xi_batch.resize(s.policy.act_dim(), n);
+  s.policy.factor(sc.factor);
+  sc.noise.resize(static_cast<size_t>(n));
+  sc.alive.resize(static_cast<size_t>(n));
+  sc.dones.resize(static_cast<size_t>(n));
+  sc.a.resize(s.policy.act_dim());
+  return sc;
+}
+
+// ---- over states: the decomposition and its bootstrap ------------------------
+
+// The terms from per-state sums weighted by counts (all 1: the estimate;
+// a resample's multiplicities: its replicate).
+struct Terms {
+  double state = 0, action = 0, trajectory = 0;
+  [[nodiscard]] double total() const { return state + action + trajectory; }
+};
+
+// |sum_i c_i gbar_i|^2 for weights c, from the states' mean gradients M
+// (S x P): as |M^T c|^2 (S P per call), or as c^T G c with the Gram matrix
+// G = M M^T (S^2 per call after S^2 P once), whichever costs less over
+// the bootstrap.
+class WeightedSum {
+ public:
+  WeightedSum(const MatrixD& mean_grad, int calls) : m_(mean_grad) {
+    const double S = static_cast<double>(m_.rows()), P = static_cast<double>(m_.cols());
+    row_sq_ = m_.rowwise().squaredNorm();
+    if (S * S * P + calls * S * S < calls * S * P) gram_.noalias() = m_ * m_.transpose();
+  }
+  [[nodiscard]] const VectorD& row_sq() const { return row_sq_; }  // |gbar_i|^2
+  [[nodiscard]] double squared_norm(const VectorD& c) {
+    if (gram_.size() > 0) return c.dot(gram_ * c);
+    v_.noalias() = m_.transpose() * c;
+    return v_.squaredNorm();
+  }
+
+ private:
+  const MatrixD& m_;
+  MatrixD gram_;
+  VectorD row_sq_, v_;
+};
+
+Terms terms(const VectorD& counts, const VectorD& traj, const VectorD& action, const VectorD& noise,
+            WeightedSum& sum) {
+  const double S = static_cast<double>(counts.size());
+  const double between = (counts.dot(sum.row_sq()) - sum.squared_norm(counts) / S) / (S - 1.0);
+  return {.state = between - counts.dot(noise) / S,
+          .action = counts.dot(action) / S,
+          .trajectory = counts.dot(traj) / S};
+}
+
+Interval interval(double value, std::vector<double>& draws) {
+  const double nan = std::nan("");
+  if (std::isnan(value) ||
+      std::any_of(draws.begin(), draws.end(), [](double d) { return std::isnan(d); }))
+    return {value, nan, nan};
+  std::sort(draws.begin(), draws.end());
+  const auto at = [&](double q) {
+    const double pos = q * static_cast<double>(draws.size() - 1);
+    const auto lo = static_cast<size_t>(std::floor(pos));
+    const size_t hi = std::min(lo + 1, draws.size() - 1);
+    return draws[lo] + (pos - static_cast<double>(lo)) * (draws[hi] - draws[lo]);
+  };
+  return {value, at(0.025), at(0.975)};
+}
+
+void summarise(const DecompositionConfig& config, const StateResults& res,
+               const std::vector<PresetPlan>& plans, DecompositionReport& rep) {
+  const Index S = config.states;
+  const size_t np = plans.size();
+  const VectorD traj = Eigen::Map<const VectorD>(res.trajectory.data(), S);
+  std::vector<VectorD> action(np), noise(np);
+  std::vector<WeightedSum> sums;
+  for (size_t p = 0; p < np; ++p) {
+    action[p] = Eigen::Map<const VectorD>(res.action[p].data(), S);
+    noise[p] = Eigen::Map<const VectorD>(res.noise[p].data(), S);
+    sums.emplace_back(res.mean_grad[p], config.bootstrap + 1);
+  }
+  // Names of the replicated quantities per preset.
+  enum {
+    kTotal,
+    kState,
+    kAction,
+    kTraj,
+    kStateShare,
+    kActionShare,
+    kTrajShare,
+    kTotalRatio,
+    kActionRatio,
+    kCount
+  };
+  std::vector<std::array<std::vector<double>, kCount>> draws(np);
+  auto values = [&](const VectorD& counts) {
+    std::vector<Terms> t(np);
+    for (size_t p = 0; p < np; ++p) t[p] = terms(counts, traj, action[p], noise[p], sums[p]);
+    return t;
+  };
+  const auto ppo = std::find_if(plans.begin(), plans.end(), [](const PresetPlan& p) {
+    return p.preset == estimator::Preset::kPpo;
+  });
+  const auto ppo_index = static_cast<size_t>(ppo - plans.begin());
+  auto record = [&](const std::vector<Terms>& t, auto&& put) {
+    for (size_t p = 0; p < np; ++p) {
+      const double total = t[p].total();
+      const double nan = std::nan("");
+      put(p, kTotal, total);
+      put(p, kState, t[p].state);
+      put(p, kAction, t[p].action);
+      put(p, kTraj, t[p].trajectory);
+      put(p, kStateShare, t[p].state / total);
+      put(p, kActionShare, t[p].action / total);
+      put(p, kTrajShare, t[p].trajectory / total);
+      put(p, kTotalRatio, ppo == plans.end() ? nan : total / t[ppo_index].total());
+      put(p, kActionRatio, ppo == plans.end() ? nan : t[p].action / t[ppo_index].action);
+    }
+  };
+  std::vector<std::array<double, kCount>> point(np);
+  record(values(VectorD::Ones(S)), [&](size_t p, int q, double v) { point[p][q] = v; });
+  Rng rng(config.seed, kBootstrapStream);
+  VectorD counts(S);
+  for (int b = 0; b < config.bootstrap; ++b) {
+    counts.setZero();
+    for (Index i = 0; i < S; ++i)
+      counts(static_cast<Index>(rng.below(static_cast<std::uint64_t>(S)))) += 1.0;
+    record(values(counts), [&](size_t p, int q, double v) { draws[p][q].push_back(v); });
+  }
+  for (size_t p = 0; p < np; ++p) {
+    DecomposedEstimator& e = rep.estimators[p];
+    auto iv = [&](int q) { return interval(point[p][q], draws[p][q]); };
+    e.total = iv(kTotal);
+    e.state = iv(kState);
+    e.action = iv(kAction);
+    e.trajectory = iv(kTraj);
+    e.state_share = iv(kStateShare);
+    e.action_share = iv(kActionShare);
+    e.trajectory_share = iv(kTrajShare);
+    e.total_ratio_to_ppo = iv(kTotalRatio);
+    e.action_ratio_to_ppo = iv(kActionRatio);
+    e.batch_total = e.total.value / static_cast<double>(rep.batch_size);
+  }
+}
+
+void check_config(const DecompositionConfig& c) {
+  POSA_REQUIRE(c.states >= 2, "states must be at least 2");
+  POSA_REQUIRE(c.actions >= 2, "actions must be at least 2");
+  POSA_REQUIRE(c.continuations >= 2, "continuations must be at least 2");
+  POSA_REQUIRE(c.horizon >= 0, "horizon must be at least 1 (0: the default)");
+  POSA_REQUIRE(c.bootstrap >= 2, "bootstrap must be at least 2");
+  POSA_REQUIRE(c.threads >= 1, "threads must be at least 1");
+  POSA_REQUIRE(c.reference_steps >= 64, "reference steps must be at least 64");
+  POSA_REQUIRE(c.fit_epochs >= 1, "fit epochs must be at least 1");
+  POSA_REQUIRE(!c.estimators.empty(), "estimators must name at least one estimator");
+}
+
+}  // namespace
+
+int default_decomposition_horizon(double gamma, double lambda) {
+  const double r = gamma * lambda;
+  if (r <= 0.0) return 1;
+  POSA_REQUIRE(r < 1.0, "gamma * lambda is 1: no horizon makes the GAE trace small");
+  return static_cast<int>(std::floor(std::log(0.01) / std::log(r))) + 1;
+}
+
+DecompositionSubject fresh_subject(RunSpec spec) {
+  spec.threads = 1;
+  DecompositionSubject s;
+  s.trainer = std::make_unique<Trainer>(spec);
+  s.make_env = task_factory(s.trainer->spec());
+  s.source = "fresh";
+  s.fresh = true;
+  return s;
+}
+
+DecompositionSubject checkpoint_subject(const io::Checkpoint& checkpoint,
+                                        const std::string& source) {
+  const RunSpec spec = read_spec(checkpoint);
+  POSA_REQUIRE(spec.ranks == 1, source + ": a checkpoint of a run on " +
+                                    std::to_string(spec.ranks) +
+                                    " ranks; the decomposition reads one-process runs");
+  DecompositionSubject s;
+  s.trainer =
+      Trainer::from_checkpoint(checkpoint, nullptr, nullptr, [](RunSpec& r) { r.threads = 1; });
+  s.make_env = task_factory(s.trainer->spec());
+  s.source = source;
+  s.fresh = false;
+  return s;
+}
+
+DecompositionReport decompose_variance(const DecompositionSubject& subject,
+                                       const DecompositionConfig& config) {
+  check_config(config);
+  const auto start = Clock::now();
+  const Trainer& tr = *subject.trainer;
+  const RunSpec& spec = tr.spec();
+  const TrainState& st = tr.state();
+  Setup s{.spec = spec,
+          .config = config,
+          .make_env = subject.make_env,
+          .policy = st.policy,
+          .value = st.value,
+          .observer = {spec.normalize_obs, st.obs_norm},
+          .reward = {},
+          .gamma = *spec.gamma,
+          .lambda = spec.gae_lambda,
+          .horizon = config.horizon > 0
+                         ? config.horizon
+                         : default_decomposition_horizon(*spec.gamma, spec.gae_lambda)};
+  DecompositionReport rep;
+  env::RewardScaler scaler = st.reward_scaler;
+  if (subject.fresh && (spec.normalize_obs || spec.scale_reward))
+    warm_up_normalisers(spec, s.make_env, s.policy, config.seed, s.observer.norm, scaler,
+                        rep.env_steps);
+  s.reward = {spec.scale_reward, std::sqrt(scaler.stats().var()[0] + kRewardEpsilon),
+              spec.reward_clip};
+
+  ThreadPool pool(config.threads);
+  const int copies = config.actions * config.continuations;
+  std::vector<Worker> workers;
+  for (int t = 0; t < config.threads; ++t) workers.push_back(make_worker(s, copies));
+  const ReferenceBatch ref = reference_batch(s, workers, pool);
+  const double adv_mean = ref.adv.mean();
+  const double adv_std = std::sqrt((ref.adv.array() - adv_mean).square().mean());
+
+  // The critic: the run's, else one fitted on the reference batch.
+  CriticSource critic;
+  bool needs_critic = false;
+  const int m = static_cast<int>(s.policy.act_dim());
+  for (auto p : config.estimators)
+    needs_critic |= estimator::resolve_estimator(p, config.subspaces, std::nullopt, std::nullopt, m)
+                        .needs_critic();
+  if (needs_critic) {
+    if (st.critic && !subject.fresh) {
+      critic.kind = "run";
+      critic.net = &st.critic->model.net;
+      critic.params = &st.critic->model.params;
+      critic.scale = spec.critic_shrink ? st.critic->baseline_scale : 1.0;
+    } else {
+      const VectorD target = (ref.adv.array() - adv_mean) / (adv_std + kAdvEpsilon);
+      fit_critic(spec, config, ref, target, pool, critic);
+    }
+  }
+  const std::optional<Partition> true_partition = workers[0].walker->true_partition();
+  std::vector<PresetPlan> plans;
+  for (auto p : config.estimators)
+    plans.push_back(plan_preset(p, subject, config, ref, critic, true_partition));
+  const VectorD mask = free_parameter_mask(s.policy);
+  const Measured ms{plans, critic, mask, adv_mean, adv_std};
+
+  const size_t np = plans.size();
+  const Index P = s.policy.num_params();
+  StateResults res{std::vector<double>(static_cast<size_t>(config.states)),
+                   std::vector<std::vector<double>>(np, std::vector<double>(config.states)),
+                   std::vector<std::vector<double>>(np, std::vector<double>(config.states)),
+                   std::vector<MatrixD>(np, MatrixD(config.states, P))};
+  pool.run(config.threads, [&](int t) {
+    Worker& w = workers[static_cast<size_t>(t)];
+    StateScratch sc = make_scratch(s);
+    std::unique_ptr<estimator::ActionValue> q;
+    if (critic.net != nullptr)
+      q = std::make_unique<estimator::CriticActionValue>(*critic.net, *critic.params,
+                                                         spec.partition_statistic);
+    for (int i = t; i < config.states; i += config.threads) measure_state(s, ms, w, i, sc, q, res);
+  });
+
+  rep.env = spec.env;
+  rep.source = subject.source;
+  rep.iteration = st.iteration;
+  rep.total_steps = st.total_steps;
+  rep.gamma = s.gamma;
+  rep.lambda = s.lambda;
+  rep.horizon = s.horizon;
+  rep.trace_weight = std::pow(s.gamma * s.lambda, s.horizon);
+  rep.states = config.states;
+  rep.actions = config.actions;
+  rep.continuations = config.continuations;
+  rep.bootstrap = config.bootstrap;
+  rep.batch_size = spec.global_batch_size();
+  rep.adv_mean = adv_mean;
+  rep.adv_std = adv_std;
+  rep.reference_steps = ref.adv.size();
+  rep.critic = critic.kind;
+  rep.baseline_scale = critic.scale;
+  rep.threads = config.threads;
+  rep.seed = config.seed;
+  for (const auto& p : plans) {
+    DecomposedEstimator e;
+    e.name = estimator::preset_name(p.preset);
+    e.baseline = estimator::baseline_name(p.spec.baseline);
+    e.critic = p.has_baseline() ? critic.kind : "none";
+    e.partition = p.joined.to_string();
+    e.partition_source = p.source;
+    e.subspaces = p.joined.num_blocks();
+    rep.estimators.push_back(e);
+  }
+  summarise(config, res, plans, rep);
+  for (const auto& w : workers) rep.env_steps += w.env_steps;
+  rep.seconds = std::chrono::duration<double>(Clock::now() - start).count();
+  return rep;
+}
+
+}  // namespace posa::algo
