@@ -745,9 +745,13 @@ DecompositionSubject checkpoint_subject(const io::Checkpoint& checkpoint,
   POSA_REQUIRE(spec.ranks == 1, source + ": a checkpoint of a run on " +
                                     std::to_string(spec.ranks) +
                                     " ranks; the decomposition reads one-process runs");
+  // A run's last batch may overshoot its steps; the measurement trains nothing.
+  const long done = read_policy(checkpoint).total_steps;
   DecompositionSubject s;
-  s.trainer =
-      Trainer::from_checkpoint(checkpoint, nullptr, nullptr, [](RunSpec& r) { r.threads = 1; });
+  s.trainer = Trainer::from_checkpoint(checkpoint, nullptr, nullptr, [done](RunSpec& r) {
+    r.threads = 1;
+    r.steps = std::max(r.steps, done);
+  });
   s.make_env = task_factory(s.trainer->spec());
   s.source = source;
   s.fresh = false;
