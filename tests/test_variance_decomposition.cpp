@@ -293,6 +293,7 @@ TEST(VarianceDecomposition, HopperLoadStateAndStepReproduceTheTransition) {
 
 TEST(VarianceDecomposition, UsesTheRunsCriticAndPartition) {
   algo::RunSpec spec = testing::small_spec("Hopper-v4", "asdg", 1);
+  spec.steps = 200;  // the one batch overshoots the run's steps: still readable
   algo::Trainer trainer(spec);
   trainer.iterate();
   const auto subject = algo::checkpoint_subject(trainer.checkpoint(), "a test run");
