@@ -1,7 +1,8 @@
 // Tests of posa/estimator: the presets, the unified surrogate with its
 // control variate, the baselines, and the unbiasedness theorem of
 // docs/ESTIMATORS.md measured against the closed-form gradient of the quadratic
-// task with an oracle and with a wrong critic.
+// task with an oracle and with a wrong critic, and the critic read in
+// policy units (its chain rule, and its equivalence to a raw critic).
 
 #include <gtest/gtest.h>
 
@@ -9,6 +10,7 @@
 
 #include "error_matchers.hpp"
 #include "posa/core/rng.hpp"
+#include "posa/critic/wide_deep.hpp"
 #include "posa/estimator/baselines.hpp"
 #include "posa/estimator/preset.hpp"
 #include "posa/estimator/surrogate.hpp"
@@ -255,10 +257,11 @@ TEST(Baselines, EachKindIsWhatEstimatorsMdDefines) {
 // The unbiasedness theorem, measured (docs/ESTIMATORS.md, "Verification")
 
 VarianceReport measure(const std::string& id, CriticKind critic, int repeats,
-                       bool omit_correction = false) {
+                       bool omit_correction = false, ActionUnits units = ActionUnits::kRaw) {
   const env::QuadraticTask task(env::parse_quadratic(id, {}));
   VarianceConfig c;
   c.critic = critic;
+  c.action_units = units;
   c.repeats = repeats;
   c.batch = 32;
   c.seed = 11;
@@ -284,6 +287,18 @@ INSTANTIATE_TEST_SUITE_P(Estimators, Unbiasedness,
                            return std::string(critic_kind_name(info.param));
                          });
 
+// The wrong critic read in policy units: rb's baselines through z_k = 0,
+// stein's dQ/da through the chain rule. A wrong scale of dQ/da would bias
+// stein's correction, which the instrument sees (the test below).
+TEST(Unbiasedness, ACriticInPolicyUnitsKeepsEveryPresetUnbiased) {
+  const VarianceReport r =
+      measure("Quadratic-m12-k3", CriticKind::kWrong, 600, false, ActionUnits::kPolicy);
+  EXPECT_EQ(r.critic, "wrong, policy units");
+  for (const auto& e : r.estimators) {
+    EXPECT_LT(e.bias_rel, 4.0 * e.bias_se) << e.name;
+  }
+}
+
 TEST(Unbiasedness, TheInstrumentDetectsABiasedEstimator) {
   // The stein baseline without its L_cv correction is biased: the check
   // above would catch an estimator that forgot it.
@@ -295,6 +310,183 @@ TEST(Unbiasedness, TheInstrumentDetectsABiasedEstimator) {
       EXPECT_LT(e.bias_rel, 4.0 * e.bias_se) << e.name;
     }
   }
+}
+
+// ---------------------------------------------------------------------------
+// The critic in policy units
+
+// A wide & deep critic Q_z with random parameters whose d and V heads do
+// not depend on the state (their rows of the state network's last layer
+// are zero; their biases are random): then for a constant mean mu and
+// standard deviation sigma the raw critic Q_a(s, a) = Q_z(s, (a - mu) / sigma)
+// is again a wide & deep critic, with parameters changed by an affine map
+// (c = 1 / sigma, M = V V^T, M' = diag(c) M diag(c)):
+//   d'  = c^2 d,   V' = diag(c) V,   w1' = c w1 - c^2 d mu - offdiag(M') mu,
+//   w0' = w0 - (c mu) . w1 + 1/2 sum_i d'_i mu_i^2 + sum_{i<j} M'_ij mu_i mu_j,
+// and the deep network's first layer W [s; z] + b = W' [s; a] + b' with
+// W'_a = W_a diag(c), b' = b - W_a (c mu). This computes Q_a's parameters
+// from Q_z's by that map, independently of PolicyUnitsActionValue.
+struct AffinePair {
+  critic::WideDeepCritic net;
+  Vector z_params, raw_params;
+};
+
+AffinePair affine_pair(Index obs_dim, Index m, Index n_fm, const VectorD& mu, const VectorD& sigma,
+                       Rng& rng) {
+  critic::WideDeepConfig cfg;
+  cfg.obs_dim = obs_dim;
+  cfg.act_dim = m;
+  cfg.state_hidden = {8};
+  cfg.deep_hidden = {8};
+  cfg.n_fm = n_fm;
+  AffinePair p{critic::WideDeepCritic(cfg), {}, {}};
+  const Index n = p.net.num_params();
+  p.z_params = random_matrix(n, 1, rng, 0.5);
+  p.z_params[n - 2] = -0.8f;  // beta_1
+  p.z_params[n - 1] = 0.6f;   // beta_2
+  const nn::Mlp& sn = p.net.state_network();
+  const Index last = sn.num_layers() - 1;
+  sn.weight(p.z_params.data(), last).bottomRows(m + m * n_fm).setZero();
+  p.raw_params = p.z_params;
+
+  const MatrixD w = sn.weight(p.z_params.data(), last).cast<double>();
+  const VectorD b = sn.bias(p.z_params.data(), last).cast<double>();
+  const VectorD c = sigma.cwiseInverse();
+  const VectorD cmu = c.cwiseProduct(mu);
+  const VectorD d = b.segment(1 + m, m);
+  MatrixD v(m, n_fm);
+  for (Index f = 0; f < n_fm; ++f) v.col(f) = b.segment(1 + 2 * m + f * m, m);
+  MatrixD mc = c.asDiagonal() * (v * v.transpose()) * c.asDiagonal();
+  mc.diagonal().setZero();
+  const VectorD dc = d.cwiseProduct(c).cwiseProduct(c);
+  MatrixD w2 = w;
+  VectorD b2 = b;
+  w2.row(0) = w.row(0) - cmu.transpose() * w.middleRows(1, m);
+  b2(0) =
+      b(0) - cmu.dot(b.segment(1, m)) + 0.5 * dc.dot(mu.cwiseProduct(mu)) + 0.5 * mu.dot(mc * mu);
+  w2.middleRows(1, m) = c.asDiagonal() * w.middleRows(1, m);
+  b2.segment(1, m) = c.cwiseProduct(b.segment(1, m)) - dc.cwiseProduct(mu) - mc * mu;
+  b2.segment(1 + m, m) = dc;
+  for (Index f = 0; f < n_fm; ++f) b2.segment(1 + 2 * m + f * m, m) = c.cwiseProduct(v.col(f));
+  sn.weight(p.raw_params.data(), last) = w2.cast<Scalar>();
+  sn.bias(p.raw_params.data(), last) = b2.cast<Scalar>();
+
+  const nn::Mlp& dn = p.net.deep_network();
+  Scalar* deep = p.raw_params.data() + sn.num_params();
+  const MatrixD wa = dn.weight(deep, 0).rightCols(m).cast<double>();
+  dn.bias(deep, 0) -= (wa * cmu).cast<Scalar>();
+  dn.weight(deep, 0).rightCols(m) = (wa * c.asDiagonal()).cast<Scalar>();
+  return p;
+}
+
+void expect_close(const Matrix& a, const Matrix& b, double tol, const char* what) {
+  ASSERT_EQ(a.rows(), b.rows()) << what;
+  ASSERT_EQ(a.cols(), b.cols()) << what;
+  const double scale = 1.0 + b.cwiseAbs().maxCoeff();
+  EXPECT_LT((a - b).cwiseAbs().maxCoeff(), tol * scale) << what;
+}
+
+TEST(PolicyUnits, BaselinesAreThoseOfTheRawCriticUnderTheEquivalentAffineMap) {
+  Rng rng(21);
+  const Index obs_dim = 3, m = 5, n_fm = 3, batch = 7;
+  VectorD mu(m), sigma(m);
+  for (Index i = 0; i < m; ++i) {
+    mu(i) = rng.normal();
+    sigma(i) = 0.2 + 1.5 * rng.uniform();
+  }
+  const AffinePair p = affine_pair(obs_dim, m, n_fm, mu, sigma, rng);
+  const Matrix obs = random_matrix(obs_dim, batch, rng);
+  const Matrix mean = mu.cast<Scalar>().replicate(1, batch);
+  const Matrix act =
+      mean + (sigma.asDiagonal() * random_matrix(m, batch, rng).cast<double>()).cast<Scalar>();
+  CriticActionValue in_z(p.net, p.z_params), in_a(p.net, p.raw_params);
+  PolicyUnitsActionValue units(in_z);
+  units.set_policy(mean, sigma.cast<Scalar>());
+
+  RowVector qu, qa;
+  units.value(obs, act, qu);
+  in_a.value(obs, act, qa);
+  ASSERT_GT(qa.cwiseAbs().maxCoeff(), 0.1);  // not trivially zero
+  expect_close(qu, qa, 1e-5, "Q");
+
+  const Partition part = Partition::parse(5, "0,2|1,4|3");
+  BaselineWorkspace ws_u, ws_a;
+  Matrix base_u, base_a, grad_u, grad_a;
+  compute_baselines(units, Baseline::kRb, part, obs, act, mean, base_u, nullptr, ws_u);
+  compute_baselines(in_a, Baseline::kRb, part, obs, act, mean, base_a, nullptr, ws_a);
+  expect_close(base_u, base_a, 1e-5, "rb baselines");
+  compute_baselines(units, Baseline::kStein, part, obs, act, mean, base_u, &grad_u, ws_u);
+  compute_baselines(in_a, Baseline::kStein, part, obs, act, mean, base_a, &grad_a, ws_a);
+  expect_close(base_u, base_a, 1e-5, "stein baselines");
+  expect_close(grad_u, grad_a, 1e-5, "dQ/da");
+
+  // The statistic is the Hessian in z; the raw critic's is diag(c) H_z diag(c).
+  MatrixD hu, ha;
+  units.hessian_statistic(obs, act, hu);
+  in_a.hessian_statistic(obs, act, ha);
+  const VectorD c = sigma.cwiseInverse();
+  const MatrixD expect_a = c.asDiagonal() * hu * c.asDiagonal();
+  ASSERT_GT(hu.maxCoeff(), 0.01);
+  EXPECT_LT((ha - expect_a).cwiseAbs().maxCoeff(), 1e-5 * (1.0 + expect_a.maxCoeff()));
+}
+
+// dQ/da of the policy-units critic against central differences of its
+// Q(s, a), with a state-dependent mean: for a quadratic Q_z (exact up to
+// rounding) and for a wide & deep one.
+void q_with_bad_std(ActionValue& inner, const Matrix& mean) {
+  PolicyUnitsActionValue q(inner);
+  Vector std = Vector::Ones(mean.rows());
+  std(0) = 0;
+  q.set_policy(mean, std);
+}
+
+TEST(PolicyUnits, ActionGradientIsTheChainRuleOfQ) {
+  Rng rng(5);
+  const Index m = 4, batch = 5;
+  const Matrix obs = random_matrix(m, batch, rng);
+  const Matrix mean = random_matrix(m, batch, rng);
+  Vector std(m);
+  for (Index i = 0; i < m; ++i) std(i) = static_cast<Scalar>(0.3 + rng.uniform());
+  const Matrix act = mean + random_matrix(m, batch, rng);
+  ToyCritic toy(random_matrix(m, m, rng));
+  critic::WideDeepConfig cfg;
+  cfg.obs_dim = m;
+  cfg.act_dim = m;
+  cfg.state_hidden = {16};
+  cfg.deep_hidden = {16};
+  const critic::WideDeepCritic net(cfg);
+  Vector params = random_matrix(net.num_params(), 1, rng, 0.4);
+  CriticActionValue wide(net, params);
+  struct Case {
+    ActionValue* inner;
+    double tol;
+  };
+  for (const Case& c : {Case{&toy, 2e-4}, Case{&wide, 2e-3}}) {
+    PolicyUnitsActionValue q(*c.inner);
+    q.set_policy(mean, std);
+    Matrix grad;
+    q.action_gradient(obs, act, grad);
+    const Scalar h = 1e-2f;
+    RowVector qp, qm;
+    for (Index i = 0; i < m; ++i) {
+      Matrix ap = act, am = act;
+      ap.row(i).array() += h;
+      am.row(i).array() -= h;
+      q.value(obs, ap, qp);
+      q.value(obs, am, qm);
+      const RowVector numeric = (qp - qm) / (2 * h);
+      for (Index b = 0; b < batch; ++b)
+        EXPECT_NEAR(grad(i, b), numeric(b), c.tol * (1.0 + std::abs(numeric(b))))
+            << "dim " << i << ", sample " << b;
+    }
+  }
+  // Block k at its old mean is z_k = 0 exactly, whatever sigma.
+  Matrix at_mean = act;
+  at_mean.row(1) = mean.row(1);
+  Matrix z;
+  to_policy_units(at_mean, mean, std, z);
+  EXPECT_TRUE((z.row(1).array() == 0).all());
+  expect_error([&] { q_with_bad_std(toy, mean); }, {"standard deviation"});
 }
 
 TEST(Variance, AnOracleCriticReducesTheVarianceOfEveryActionBaseline) {

@@ -115,6 +115,7 @@ TEST(RunSpec, ReadsConfigurationsOfFormatOne) {
   EXPECT_EQ(spec.subspaces->kind, estimator::Subspaces::Kind::kAuto);
   EXPECT_EQ(spec.critic_holdout, 0.0);  // before the held-out set existed
   EXPECT_FALSE(spec.critic_shrink);
+  EXPECT_EQ(spec.critic_action_units, estimator::ActionUnits::kRaw);  // before policy units
   nlohmann::json unset = old;
   unset["gamma"] = -1.0;
   unset["baseline"] = "";

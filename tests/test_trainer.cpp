@@ -55,6 +55,7 @@ struct ResumeCase {
   const char* env;
   const char* estimator;
   const char* subspaces;
+  const char* units = "raw";  // critic_action_units
 };
 
 class ResumeTest : public ::testing::TestWithParam<ResumeCase> {};
@@ -63,6 +64,7 @@ TEST_P(ResumeTest, ResumedRunMatchesAnUninterruptedOne) {
   RunSpec c = small_config(GetParam().env, 6);
   algo::set_setting(c, "estimator", GetParam().estimator);
   algo::set_setting(c, "subspaces", GetParam().subspaces);
+  algo::set_setting(c, "critic_action_units", GetParam().units);
   // A learned partition that changes before the interruption.
   c.partition_warmup = 1;
   c.partition_patience = 1;
@@ -83,16 +85,20 @@ TEST_P(ResumeTest, ResumedRunMatchesAnUninterruptedOne) {
   EXPECT_TRUE(resumed->done());
 }
 
-INSTANTIATE_TEST_SUITE_P(Trainer, ResumeTest,
-                         ::testing::Values(ResumeCase{"Hopper-v4", "ppo", ""},
-                                           ResumeCase{"Quadratic-m4-k2:horizon=50", "ppo", ""},
-                                           ResumeCase{"2x-Ant-v4", "ppo", ""},
-                                           ResumeCase{"Quadratic-m6-k2:horizon=50", "asdg", "2"},
-                                           ResumeCase{"Hopper-v4", "gadb", ""},
-                                           ResumeCase{"Hopper-v4", "adfb", ""}),
-                         [](const auto& info) {
-                           return testing::env_estimator_name(info.param.env, info.param.estimator);
-                         });
+INSTANTIATE_TEST_SUITE_P(
+    Trainer, ResumeTest,
+    ::testing::Values(ResumeCase{"Hopper-v4", "ppo", ""},
+                      ResumeCase{"Quadratic-m4-k2:horizon=50", "ppo", ""},
+                      ResumeCase{"2x-Ant-v4", "ppo", ""},
+                      ResumeCase{"Quadratic-m6-k2:horizon=50", "asdg", "2"},
+                      ResumeCase{"Hopper-v4", "gadb", ""}, ResumeCase{"Hopper-v4", "adfb", ""},
+                      ResumeCase{"Quadratic-m6-k2:horizon=50", "asdg", "auto", "policy"},
+                      ResumeCase{"Hopper-v4", "gadb", "", "policy"}),
+    [](const auto& info) {
+      std::string name = testing::env_estimator_name(info.param.env, info.param.estimator);
+      if (std::string(info.param.units) == "policy") name.append("_policy");
+      return name;
+    });
 
 TEST(Trainer, PresetsSetUpTheirPartitionBaselineAndCovariance) {
   RunSpec c = small_config("Quadratic-m6-k2:horizon=50", 4);
@@ -248,6 +254,33 @@ TEST(Trainer, BaselinesShrinkByThePreviousBatchsFit) {
   RunSpec old = small_config("Hopper-v4", 1);
   from_json(j, old);
   EXPECT_FALSE(old.critic_shrink);
+}
+
+// A critic in policy units is another critic: its parameters leave the
+// raw one's after the first fit. The first iteration's policy update is
+// the same (the shrunk baselines are zero), later ones are not. A
+// configuration without the key is a run from before policy units: raw.
+TEST(Trainer, CriticInPolicyUnitsIsAnotherCritic) {
+  RunSpec c = small_config("Quadratic-m6-k2:horizon=50", 3);
+  algo::set_setting(c, "estimator", "asdg");
+  RunSpec p = c;
+  algo::set_setting(p, "critic_action_units", "policy");
+  Trainer raw(c), units(p);
+  EXPECT_TRUE(raw.critic_params() == units.critic_params());
+  raw.iterate();
+  units.iterate();
+  EXPECT_TRUE(raw.policy().params() == units.policy().params());
+  EXPECT_FALSE(raw.critic_params() == units.critic_params());
+  while (!raw.done()) raw.iterate();
+  while (!units.done()) units.iterate();
+  EXPECT_FALSE(raw.policy().params() == units.policy().params());
+
+  nlohmann::json j = p;
+  j.erase("critic_action_units");
+  RunSpec old = small_config("Hopper-v4", 1);
+  old.critic_action_units = estimator::ActionUnits::kPolicy;
+  from_json(j, old);
+  EXPECT_EQ(old.critic_action_units, estimator::ActionUnits::kRaw);
 }
 
 // Without --gamma the run takes the task's discount: 0 for the quadratic

@@ -22,6 +22,7 @@ struct VarianceOptions {
   std::vector<std::string> env_args;
   std::vector<std::string> estimators{"ppo", "gadb", "adfb", "asdg"};
   std::string critic = "oracle";
+  std::string critic_action_units = "raw";
   std::string run;
   std::string subspaces;
   int repeats = 1000;
@@ -57,6 +58,7 @@ int run_variance(const VarianceOptions& opt) {
   vc.estimators.clear();
   for (const auto& name : opt.estimators) vc.estimators.push_back(estimator::parse_preset(name));
   vc.critic = estimator::parse_critic_kind(opt.critic);
+  vc.action_units = estimator::parse_action_units(opt.critic_action_units);
   vc.repeats = opt.repeats;
   vc.batch = opt.batch;
   vc.seed = opt.seed;
@@ -125,6 +127,10 @@ void register_variance(CLI::App& app) {
   sub->add_option("--critic", opt->critic,
                   "oracle (true reward), fitted (wide & deep on samples) or wrong")
       ->check(CLI::IsMember({"oracle", "fitted", "wrong"}))
+      ->capture_default_str();
+  sub->add_option("--critic-action-units", opt->critic_action_units,
+                  "raw, or policy: the fitted and wrong critics read (a - mu(s)) / sigma")
+      ->check(CLI::IsMember({"raw", "policy"}))
       ->capture_default_str();
   sub->add_option("--run", opt->run, "Measure the policy of this run (default: a fresh policy)");
   sub->add_option("--subspaces", opt->subspaces,

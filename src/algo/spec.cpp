@@ -472,7 +472,10 @@ void from_json(const nlohmann::json& in, RunSpec& spec) {
   POSA_REQUIRE(format >= 1 && format <= kRunSpecFormat,
                "run configuration format " + std::to_string(format) +
                    " is newer than this posa reads (" + std::to_string(kRunSpecFormat) + ")");
-  const nlohmann::json j = format == 1 ? upgraded(in) : in;
+  nlohmann::json j = format == 1 ? upgraded(in) : in;
+  // Runs written before the critic could see actions in policy units saw
+  // them raw.
+  if (!j.contains("critic_action_units")) j["critic_action_units"] = "raw";
   for (auto it = j.begin(); it != j.end(); ++it) {
     const std::string& key = it.key();
     if (key == "version" || key == "format") continue;

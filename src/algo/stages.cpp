@@ -61,6 +61,8 @@ CriticWork::CriticWork(const RunSpec& spec, const CriticState& critic, Workers& 
                                 .minibatches = spec.critic_minibatches,
                                 .learning_rate = spec.critic_lr}),
       q(critic.model.net, critic.model.params, spec.partition_statistic),
+      units(q),
+      policy_units(spec.critic_action_units == estimator::ActionUnits::kPolicy),
       draw(static_cast<size_t>(spec.batch_size())) {
   fitter.use_pool(&workers.envs.pool());
   fitter.use_communicator(&workers.comm);
@@ -151,6 +153,22 @@ double regression_coefficient(const RolloutBuffer& b, dist::Communicator& comm) 
   return var > 0 ? std::clamp(cov / var, 0.0, 1.0) : 0.0;
 }
 
+// sigma of the policy as it stands, into critic.std.
+void current_std(const TrainState& state, CriticWork& critic) {
+  state.policy.factor(critic.factor);
+  estimator::policy_std(critic.factor, critic.std);
+}
+
+// The critic as Q(s, a) for the batch in b, drawn by the policy as it
+// stands (its means in b.mean).
+estimator::ActionValue& batch_critic(const TrainState& state, const RolloutBuffer& b,
+                                     CriticWork& critic) {
+  if (!critic.policy_units) return critic.q;
+  current_std(state, critic);
+  critic.units.set_policy(b.mean, critic.std);
+  return critic.units;
+}
+
 }  // namespace
 
 void compute_baselines(const RunSpec& spec, const estimator::EstimatorSpec& estimator,
@@ -161,13 +179,13 @@ void compute_baselines(const RunSpec& spec, const estimator::EstimatorSpec& esti
   if (critic == nullptr) return;
   // The critic as it stood before it saw this batch (docs/ESTIMATORS.md: no
   // sample's baseline may depend on its own action through the fit).
-  critic->q.value(b.obs, b.act, b.q);
+  estimator::ActionValue& q = batch_critic(state, b, *critic);
+  q.value(b.obs, b.act, b.q);
   stats.critic_explained_variance =
       explained_variance(b.adv.cast<double>().array(), b.q.transpose().cast<double>().array());
   const bool stein = estimator.baseline == estimator::Baseline::kStein;
-  estimator::compute_baselines(critic->q, estimator.baseline, state.policy.partition(), b.obs,
-                               b.act, b.mean, b.baselines, stein ? &b.qgrad : nullptr,
-                               critic->baselines);
+  estimator::compute_baselines(q, estimator.baseline, state.policy.partition(), b.obs, b.act,
+                               b.mean, b.baselines, stein ? &b.qgrad : nullptr, critic->baselines);
   stats.baseline_scale = 1.0;
   if (!spec.critic_shrink) return;
   // Every baseline is linear in Q, so scaling the baselines (and dQ/da)
@@ -211,6 +229,33 @@ void store_batch(const RunSpec& spec, TrainState& state, const RolloutBuffer& b,
   r.filled = std::min<long>(r.filled + 1, spec.critic_replay);
 }
 
+// mu(s) of every replayed observation into critic.replay_mean, in chunks
+// of a fixed width: one forward pass over the whole replay (8192 columns
+// by default) makes Eigen's matrix products take their scratch from the
+// heap, every iteration; 256 columns stay on the stack.
+void replay_means(const policy::GaussianPolicy& policy, const Matrix& obs, CriticWork& critic) {
+  constexpr Index kChunk = 256;
+  const Index cols = obs.cols();
+  critic.replay_mean.resize(policy.act_dim(), cols);
+  for (Index j = 0; j < cols; j += kChunk) {
+    const Index w = std::min(kChunk, cols - j);
+    auto& ws = w == kChunk ? critic.policy_ws : critic.policy_tail_ws;
+    critic.replay_mean.middleCols(j, w) = policy.mean(obs.middleCols(j, w), ws);
+  }
+}
+
+// The critic's action inputs for the replay: its raw actions, or in policy
+// units those actions re-expressed under the policy as it stands (after
+// this iteration's update: the policy that draws the next batch).
+const Matrix& replay_inputs(const TrainState& state, CriticWork& critic) {
+  const CriticReplay& r = state.critic->replay;
+  if (!critic.policy_units) return r.act;
+  current_std(state, critic);
+  replay_means(state.policy, r.obs, critic);
+  estimator::to_policy_units(r.act, critic.replay_mean, critic.std, critic.replay_z);
+  return critic.replay_z;
+}
+
 }  // namespace
 
 void fit_critic(const RunSpec& spec, TrainState& state, const RolloutBuffer& b, CriticWork& critic,
@@ -222,15 +267,16 @@ void fit_critic(const RunSpec& spec, TrainState& state, const RolloutBuffer& b, 
   CriticReplay& r = cs.replay;
   const Index held = spec.critic_holdout_size(), fitted = spec.batch_size() - held;
   const Index n = r.filled * fitted;
+  const Matrix& act = replay_inputs(state, critic);
   if (held == 0) {
     stats.critic_loss = critic.fitter.fit(cs.model.params, cs.adam, r.obs.leftCols(n),
-                                          r.act.leftCols(n), r.adv.head(n), state.rng);
+                                          act.leftCols(n), r.adv.head(n), state.rng);
     stats.critic_epochs = spec.critic_epochs;
   } else {
     const Index h0 = spec.critic_replay * fitted, nh = r.filled * held;
     const critic::CriticFitResult fit = critic.fitter.fit_early_stopping(
-        cs.model.params, cs.adam, r.obs.leftCols(n), r.act.leftCols(n), r.adv.head(n),
-        r.obs.middleCols(h0, nh), r.act.middleCols(h0, nh), r.adv.segment(h0, nh), state.rng);
+        cs.model.params, cs.adam, r.obs.leftCols(n), act.leftCols(n), r.adv.head(n),
+        r.obs.middleCols(h0, nh), act.middleCols(h0, nh), r.adv.segment(h0, nh), state.rng);
     stats.critic_loss = fit.loss;
     stats.critic_epochs = fit.epochs;
   }
@@ -246,6 +292,9 @@ void update_partition(TrainState& state, const RolloutBuffer& b, CriticWork& cri
     comm.sum(h.data(), h.size());
     h /= static_cast<double>(comm.size());
   };
+  // The statistic reads V(s), a function of the state alone, so the
+  // action input (raw here, even in policy units) does not change it; in
+  // policy units V V^T is the Hessian in z.
   critic.q.hessian_statistic(b.obs, b.act, critic.hessian,
                              comm.size() > 1 ? std::function<void(MatrixD&)>(average) : nullptr);
   const Partition& next = state.learner->update(critic.hessian);

@@ -47,6 +47,56 @@ void CriticActionValue::hessian_statistic(const Eigen::Ref<const Matrix>& obs,
   h.diagonal().setZero();
 }
 
+constexpr NamedValue<ActionUnits> kActionUnits[] = {{ActionUnits::kRaw, "raw"},
+                                                    {ActionUnits::kPolicy, "policy"}};
+POSA_DEFINE_ENUM_NAMES(ActionUnits, kActionUnits, "critic action units", parse_action_units,
+                       action_units_name)
+
+void policy_std(const Eigen::Ref<const Matrix>& factor, Vector& std) {
+  std = factor.rowwise().norm();
+}
+
+void to_policy_units(const Eigen::Ref<const Matrix>& act, const Eigen::Ref<const Matrix>& mean,
+                     const Eigen::Ref<const Vector>& std, Matrix& z) {
+  POSA_REQUIRE(mean.rows() == act.rows() && mean.cols() == act.cols() && std.size() == act.rows(),
+               "policy units: action, mean and standard deviation disagree in size");
+  z.resize(act.rows(), act.cols());
+  z.array() = (act - mean).array().colwise() / std.array();
+}
+
+void PolicyUnitsActionValue::set_policy(const Matrix& mean, const Eigen::Ref<const Vector>& std) {
+  POSA_REQUIRE(mean.rows() == inner_.act_dim() && std.size() == inner_.act_dim(),
+               "policy units: mean or standard deviation of the wrong size");
+  POSA_REQUIRE((std.array() > 0).all(), "policy units: a standard deviation is not positive");
+  mean_ = &mean;
+  std_ = std;
+}
+
+void PolicyUnitsActionValue::to_z(const Eigen::Ref<const Matrix>& act) {
+  POSA_REQUIRE(mean_ != nullptr, "policy units: set_policy() before the first call");
+  to_policy_units(act, *mean_, std_, z_);
+}
+
+void PolicyUnitsActionValue::value(const Eigen::Ref<const Matrix>& obs,
+                                   const Eigen::Ref<const Matrix>& act, RowVector& q) {
+  to_z(act);
+  inner_.value(obs, z_, q);
+}
+
+void PolicyUnitsActionValue::action_gradient(const Eigen::Ref<const Matrix>& obs,
+                                             const Eigen::Ref<const Matrix>& act, Matrix& grad) {
+  to_z(act);
+  inner_.action_gradient(obs, z_, grad);
+  // dQ/da_i = dQ_z/dz_i dz_i/da_i, dz_i/da_i = 1 / sigma_i.
+  grad.array().colwise() /= std_.array();
+}
+
+void PolicyUnitsActionValue::hessian_statistic(const Eigen::Ref<const Matrix>& obs,
+                                               const Eigen::Ref<const Matrix>& act, MatrixD& h) {
+  to_z(act);
+  inner_.hessian_statistic(obs, z_, h);
+}
+
 void compute_baselines(ActionValue& critic, Baseline kind, const Partition& partition,
                        const Eigen::Ref<const Matrix>& obs, const Eigen::Ref<const Matrix>& act,
                        const Eigen::Ref<const Matrix>& mean_old, Matrix& baselines,

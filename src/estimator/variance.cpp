@@ -127,6 +127,8 @@ namespace {
 struct MeasuredCritic {
   std::unique_ptr<ActionValue> q;
   QuadraticActionValue* oracle = nullptr;  // q, when it is the oracle
+  // q read in policy units (VarianceConfig::action_units), else null.
+  std::unique_ptr<PolicyUnitsActionValue> units;
   std::unique_ptr<critic::WideDeepCritic> fitted;
   Vector fitted_params;
   bool reads_obs = false;
@@ -189,6 +191,13 @@ void fit_critic(Measurement& at, MeasuredCritic& c) {
   critic::CriticFitter fitter(
       *c.fitted, {.epochs = config.fit_epochs, .minibatches = 64, .learning_rate = 1e-3});
   const Vector target = adv.cast<Scalar>();
+  if (config.action_units == ActionUnits::kPolicy) {
+    Vector std;
+    policy_std(at.base.factor(), std);
+    Matrix z;
+    to_policy_units(act, ws.mean, std, z);
+    act = z;
+  }
   fitter.fit(c.fitted_params, adam, fit_obs, act, target, fr);
   c.q = std::make_unique<CriticActionValue>(*c.fitted, c.fitted_params);
   c.reads_obs = true;
@@ -219,6 +228,8 @@ std::unique_ptr<MeasuredCritic> make_critic(Measurement& at) {
       fit_critic(at, *c);
       break;
   }
+  if (at.config.action_units == ActionUnits::kPolicy && c->oracle == nullptr)
+    c->units = std::make_unique<PolicyUnitsActionValue>(*c->q);
   return c;
 }
 
@@ -252,6 +263,8 @@ Moments draw_gradients(const EstimatorSpec& spec, const policy::GaussianPolicy& 
                        Rng& draw) {
   const Matrix& obs = at.obs;
   const MatrixD l = pol.factor().cast<double>();
+  Vector std;
+  policy_std(pol.factor(), std);
   const bool stein = spec.baseline == Baseline::kStein && !at.config.omit_stein_correction;
   policy::GaussianPolicy::Workspace ws;
   BaselineWorkspace bws;
@@ -265,8 +278,13 @@ Moments draw_gradients(const EstimatorSpec& spec, const policy::GaussianPolicy& 
     const Matrix mean = ws.mean;
     pol.log_prob_blocks(obs, act, logp, ws);
     advantages(at.task, at.states, act, mean, l, adv);
-    compute_baselines(*critic.q, spec.baseline, pol.partition(),
-                      critic.reads_obs ? obs : at.states_f, act, mean, base_k, &qgrad, bws);
+    ActionValue* q = critic.q.get();
+    if (critic.units) {
+      critic.units->set_policy(mean, std);
+      q = critic.units.get();
+    }
+    compute_baselines(*q, spec.baseline, pol.partition(), critic.reads_obs ? obs : at.states_f, act,
+                      mean, base_k, &qgrad, bws);
     adv_k = (-base_k).rowwise() + adv.transpose().cast<Scalar>();
     // The single-batch gradient exactly as training computes it, at
     // theta = theta_old (ratios 1).
@@ -354,6 +372,8 @@ VarianceReport measure_variance(const std::string& env_id, const env::QuadraticT
   VarianceReport report;
   report.env = env_id;
   report.critic = critic_kind_name(config.critic);
+  if (config.action_units == ActionUnits::kPolicy && config.critic != CriticKind::kOracle)
+    report.critic.append(", policy units");
   double ppo_var = std::nan("");
   for (size_t which = 0; which < config.estimators.size(); ++which) {
     const Preset preset = config.estimators[which];

@@ -110,6 +110,10 @@ using Strings = std::vector<std::string>;
     "baselines from c Q, c the previous batch's regression coefficient of the advantages on the "  \
     "critic, clipped to [0, 1] (0 in the first iteration); fixed before the batch is drawn, so "   \
     "the estimators stay unbiased")                                                                \
+  X(critic_action_units, estimator::ActionUnits, estimator::ActionUnits::kRaw, "", any(),          \
+    "the critic's action input: raw (a) or policy (z = (a - mu(s)) / sigma, per dim, under the "   \
+    "policy that drew the batch; the replay re-expressed under the current policy each "           \
+    "iteration)")                                                                                  \
   /* partition learning (learned partitions) */                                                    \
   X(partition_method, partition::SplitMethod, partition::LearnerConfig{}.method, "", any(),        \
     "K-way split of the Hessian graph")                                                            \

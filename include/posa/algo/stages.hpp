@@ -38,12 +38,30 @@ struct Workers {
 
 // The critic's working objects, for estimators with a critic; they refer to
 // the state's critic, which must outlive them.
+//
+// In policy units (RunSpec::critic_action_units) the network's action
+// input is z = (a - mu(s)) / sigma: `units` wraps it as Q(s, a) for a
+// batch of the policy that drew it, and the fit re-expresses every
+// replayed action in the units of the current policy (replay_z), so that
+// the critic models A(s, mu(s) + sigma z) around the policy that draws the
+// next batch, the one whose baselines it makes. Replayed actions are kept
+// raw; z is recomputed from them, the policy and the replay's
+// observations, all in the checkpoint, so it is scratch.
 struct CriticWork {
   critic::CriticFitter fitter;
-  estimator::CriticActionValue q;  // the critic as Q(s, a)
+  estimator::CriticActionValue q;           // the critic network on its own inputs
+  estimator::PolicyUnitsActionValue units;  // q in raw units, from policy units
+  bool policy_units = false;
   estimator::BaselineWorkspace baselines;
   MatrixD hessian;          // the partition's statistic, act_dim x act_dim
   std::vector<Index> draw;  // a permutation of the batch (held-out draw)
+  Matrix factor;            // the policy's L, act_dim x act_dim
+  Vector std;               // its per-dim standard deviation, act_dim
+  // mu(s) of the replay under the current policy, act_dim x replay
+  // columns, computed in chunks (and a last, narrower one).
+  policy::GaussianPolicy::Workspace policy_ws, policy_tail_ws;
+  Matrix replay_mean;
+  Matrix replay_z;  // the replay's actions in policy units, act_dim x replay columns
   CriticWork(const RunSpec& spec, const CriticState& critic, Workers& workers);
 };
 

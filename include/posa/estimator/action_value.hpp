@@ -6,6 +6,7 @@
 // unbiasedness under any critic is shown.
 
 #include <functional>
+#include <span>
 #include <string>
 
 #include "posa/core/enum_names.hpp"
@@ -74,5 +75,68 @@ class CriticActionValue final : public ActionValue {
   critic::WideDeepCritic::Cache cache_;
   Matrix interaction_;
 };
+
+// The units of the critic's action input (RunSpec::critic_action_units).
+enum class ActionUnits {
+  // z = a: the critic sees the action as the environment does.
+  kRaw,
+  // z = (a - mu_old(s)) / sigma_old, per dimension: the action in units of
+  // the policy that drew it. As the policy narrows, the part of the
+  // advantage that is quadratic in a shrinks with sigma^2; in z it keeps
+  // its size, so the critic's interaction statistic keeps its structure.
+  kPolicy,
+};
+ActionUnits parse_action_units(const std::string& name);  // "raw" or "policy"
+const char* action_units_name(ActionUnits u);
+std::span<const NamedValue<ActionUnits>> all_names(ActionUnits);
+
+// sigma_i = sqrt((L L^T)_ii), the policy's standard deviation of each
+// action dim (act_dim): the row norms of its covariance factor L.
+//
+// Per-dimension, not whitening with L^{-1}: a diagonal rescaling D keeps
+// the zero pattern of the action Hessian (H_z = D H_a D), whereas
+// L^T H_a L mixes the dims inside the current blocks, so a partition that
+// wrongly merged two blocks would see them interact in z and keep them
+// merged.
+void policy_std(const Eigen::Ref<const Matrix>& factor, Vector& std);
+
+// An action value in raw units made of one in policy units (`inner`, which
+// must outlive this):
+//   Q(s, a)     = Q_z(s, z),  z = (a - mu_old(s)) / sigma_old
+//   dQ/da       = (dQ_z/dz) / sigma_old                       (chain rule, per dim)
+//   Hessian     = that of Q_z in z, the statistic the partition learns from
+// mu_old (act_dim x B, column b that of sample b) and sigma_old (act_dim)
+// are those of the policy that drew the batch; set_policy() fixes them for
+// the batch that the following calls pass (same B, same column order).
+// They depend on s only, so every baseline built from Q keeps its
+// independence of the actions it must not see: rb's block k replaced by
+// its old mean is z_k = 0 exactly.
+class PolicyUnitsActionValue final : public ActionValue {
+ public:
+  explicit PolicyUnitsActionValue(ActionValue& inner) : inner_(inner) {}
+  // mean (act_dim x B) must outlive the calls that follow; std is copied.
+  void set_policy(const Matrix& mean, const Eigen::Ref<const Vector>& std);
+
+  [[nodiscard]] Index act_dim() const override { return inner_.act_dim(); }
+  void value(const Eigen::Ref<const Matrix>& obs, const Eigen::Ref<const Matrix>& act,
+             RowVector& q) override;
+  void action_gradient(const Eigen::Ref<const Matrix>& obs, const Eigen::Ref<const Matrix>& act,
+                       Matrix& grad) override;
+  // The inner critic's statistic: already in policy units.
+  void hessian_statistic(const Eigen::Ref<const Matrix>& obs, const Eigen::Ref<const Matrix>& act,
+                         MatrixD& h) override;
+
+ private:
+  void to_z(const Eigen::Ref<const Matrix>& act);  // into z_
+
+  ActionValue& inner_;
+  const Matrix* mean_ = nullptr;
+  Vector std_;
+  Matrix z_;
+};
+
+// z = (act - mean) / std, dim by dim (act and mean act_dim x B, std act_dim).
+void to_policy_units(const Eigen::Ref<const Matrix>& act, const Eigen::Ref<const Matrix>& mean,
+                     const Eigen::Ref<const Vector>& std, Matrix& z);
 
 }  // namespace posa::estimator

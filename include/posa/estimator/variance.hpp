@@ -12,6 +12,7 @@
 #include "posa/core/enum_names.hpp"
 #include "posa/env/normalize.hpp"
 #include "posa/env/quadratic.hpp"
+#include "posa/estimator/action_value.hpp"
 #include "posa/estimator/preset.hpp"
 #include "posa/policy/gaussian_policy.hpp"
 
@@ -36,6 +37,10 @@ struct VarianceConfig {
   // The fitted critic: samples drawn from the policy on fresh states.
   int fit_samples = 16384;
   int fit_epochs = 30;
+  // The units of the fitted and wrong critics' action input: in policy
+  // units each is read as Q_z(s, (a - mu(s)) / sigma) (PolicyUnitsActionValue,
+  // the fitted one fitted on z); the oracle is the true Q in either.
+  ActionUnits action_units = ActionUnits::kRaw;
   // Drops the stein estimators' L_cv term: a deliberately biased variant,
   // to show that the instrument detects a bias when there is one.
   bool omit_stein_correction = false;
