@@ -257,11 +257,13 @@ TEST(Baselines, EachKindIsWhatEstimatorsMdDefines) {
 // The unbiasedness theorem, measured (docs/ESTIMATORS.md, "Verification")
 
 VarianceReport measure(const std::string& id, CriticKind critic, int repeats,
-                       bool omit_correction = false, ActionUnits units = ActionUnits::kRaw) {
+                       bool omit_correction = false, ActionUnits units = ActionUnits::kRaw,
+                       const policy::GaussianPolicy* pol = nullptr) {
   const env::QuadraticTask task(env::parse_quadratic(id, {}));
   VarianceConfig c;
   c.critic = critic;
   c.action_units = units;
+  c.policy = pol;
   c.repeats = repeats;
   c.batch = 32;
   c.seed = 11;
@@ -287,15 +289,30 @@ INSTANTIATE_TEST_SUITE_P(Estimators, Unbiasedness,
                            return std::string(critic_kind_name(info.param));
                          });
 
-// The wrong critic read in policy units: rb's baselines through z_k = 0,
-// stein's dQ/da through the chain rule. A wrong scale of dQ/da would bias
-// stein's correction, which the instrument sees (the test below).
-TEST(Unbiasedness, ACriticInPolicyUnitsKeepsEveryPresetUnbiased) {
-  const VarianceReport r =
-      measure("Quadratic-m12-k3", CriticKind::kWrong, 600, false, ActionUnits::kPolicy);
-  EXPECT_EQ(r.critic, "wrong, policy units");
-  for (const auto& e : r.estimators) {
-    EXPECT_LT(e.bias_rel, 4.0 * e.bias_se) << e.name;
+// Critics read in policy units: rb's baselines through z_k = 0, stein's
+// dQ/da through the chain rule. The fitted critic's variance is small
+// enough to see a wrong dQ/da: with dQ_z/dz multiplied by sigma instead of
+// divided, gadb's bias is 0.84 against a standard error of 0.004. The
+// policy's standard deviations differ from 1 (a fresh policy's are 1,
+// where z = a - mu and a missing 1 / sigma would not show) and from each
+// other: exp of -1.2 .. -0.45.
+TEST(Unbiasedness, CriticsInPolicyUnitsKeepEveryPresetUnbiased) {
+  const Index m = 12;
+  policy::GaussianPolicyConfig pc;
+  pc.obs_dim = m;
+  pc.act_dim = m;
+  policy::GaussianPolicy pol(pc, Partition::single_block(static_cast<int>(m)));
+  Rng init(3);
+  pol.init(init);
+  for (Index i = 0; i < m; ++i)
+    pol.cov_params()(i, i) = static_cast<Scalar>(-1.2 + 0.15 * static_cast<double>(i % 6));
+  for (const CriticKind kind : {CriticKind::kFitted, CriticKind::kWrong}) {
+    const VarianceReport r =
+        measure("Quadratic-m12-k3", kind, 600, false, ActionUnits::kPolicy, &pol);
+    EXPECT_EQ(r.critic, std::string(critic_kind_name(kind)) + ", policy units");
+    for (const auto& e : r.estimators) {
+      EXPECT_LT(e.bias_rel, 4.0 * e.bias_se) << e.name << " (" << r.critic << ")";
+    }
   }
 }
 
