@@ -116,6 +116,7 @@ TEST(RunSpec, ReadsConfigurationsOfFormatOne) {
   EXPECT_EQ(spec.critic_holdout, 0.0);  // before the held-out set existed
   EXPECT_FALSE(spec.critic_shrink);
   EXPECT_EQ(spec.critic_action_units, estimator::ActionUnits::kRaw);  // before policy units
+  EXPECT_EQ(spec.partition_tau, 2.0);                                 // before tau 3
   nlohmann::json unset = old;
   unset["gamma"] = -1.0;
   unset["baseline"] = "";

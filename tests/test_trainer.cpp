@@ -263,6 +263,7 @@ TEST(Trainer, BaselinesShrinkByThePreviousBatchsFit) {
 TEST(Trainer, CriticInPolicyUnitsIsAnotherCritic) {
   RunSpec c = small_config("Quadratic-m6-k2:horizon=50", 3);
   algo::set_setting(c, "estimator", "asdg");
+  algo::set_setting(c, "critic_action_units", "raw");
   RunSpec p = c;
   algo::set_setting(p, "critic_action_units", "policy");
   Trainer raw(c), units(p);

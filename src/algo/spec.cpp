@@ -460,6 +460,7 @@ nlohmann::json upgraded(const nlohmann::json& old) {
   // had neither.
   if (!j.contains("critic_holdout")) j["critic_holdout"] = 0.0;
   if (!j.contains("critic_shrink")) j["critic_shrink"] = false;
+  if (!j.contains("partition_tau")) j["partition_tau"] = partition::LearnerConfig{}.tau;
   return j;
 }
 

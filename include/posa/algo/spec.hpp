@@ -110,7 +110,7 @@ using Strings = std::vector<std::string>;
     "baselines from c Q, c the previous batch's regression coefficient of the advantages on the "  \
     "critic, clipped to [0, 1] (0 in the first iteration); fixed before the batch is drawn, so "   \
     "the estimators stay unbiased")                                                                \
-  X(critic_action_units, estimator::ActionUnits, estimator::ActionUnits::kRaw, "", any(),          \
+  X(critic_action_units, estimator::ActionUnits, estimator::ActionUnits::kPolicy, "", any(),       \
     "the critic's action input: raw (a) or policy (z = (a - mu(s)) / sigma, per dim, under the "   \
     "policy that drew the batch; the replay re-expressed under the current policy each "           \
     "iteration)")                                                                                  \
@@ -119,8 +119,9 @@ using Strings = std::vector<std::string>;
     "K-way split of the Hessian graph")                                                            \
   X(partition_auto_rule, partition::AutoKRule, partition::LearnerConfig{}.auto_rule, "", any(),    \
     "auto K rule")                                                                                 \
-  X(partition_tau, double, partition::LearnerConfig{}.tau, "", positive(),                         \
-    "auto K threshold, relative to the median edge")                                               \
+  X(partition_tau, double, 3.0, "", positive(),                                                    \
+    "auto K threshold, relative to the median edge (3 with the critic in policy units; "           \
+    "docs/RESULTS.md)")                                                                            \
   X(partition_smoothing, double, partition::LearnerConfig{}.smoothing, "", range_below(0, 1),      \
     "smoothing alpha of the Hessian statistic over iterations")                                    \
   X(partition_warmup, int, partition::LearnerConfig{}.warmup, "iterations", at_least(0),           \

@@ -33,6 +33,10 @@ struct LearnerConfig {
   AutoKRule auto_rule = AutoKRule::kLinkage;
   // auto_k's threshold for auto_rule (only used when subspaces == 0);
   // default_tau(auto_rule): 2 was best of 1.5, 2, 2.5 and 3 for components.
+  // Training's default (RunSpec::partition_tau) is 3: with the critic in
+  // policy units the linkage rule at 2 merged true blocks late in 3 of 5
+  // runs on Quadratic-m20-k4, at 3 in none of 10 (docs/RESULTS.md, "A
+  // critic in policy units").
   double tau = 2.0;
   // alpha in Hbar_t = alpha Hbar_{t-1} + (1 - alpha) H_t, Hbar_0 = 0.
   // Larger alpha averages more noise away but follows a change in the
