@@ -26,6 +26,7 @@ struct VarianceOptions {
   std::vector<std::string> env_args;
   std::vector<std::string> estimators{"ppo", "gadb", "adfb", "asdg"};
   std::string critic = "oracle";
+  std::string critic_action_units = "raw";
   std::string run;
   std::string checkpoint;
   std::string subspaces;
@@ -48,7 +49,8 @@ struct VarianceOptions {
 };
 
 // The flags only one of the modes takes.
-const std::vector<std::string> kBiasOnly{"--critic", "--repeats", "--batch"};
+const std::vector<std::string> kBiasOnly{"--critic", "--critic-action-units", "--repeats",
+                                         "--batch"};
 const std::vector<std::string> kDecomposeOnly{"--states",  "--actions",   "--continuations",
                                               "--horizon", "--bootstrap", "--threads"};
 
@@ -243,6 +245,7 @@ int run_variance(const VarianceOptions& opt) {
   vc.estimators.clear();
   for (const auto& name : opt.estimators) vc.estimators.push_back(estimator::parse_preset(name));
   vc.critic = estimator::parse_critic_kind(opt.critic);
+  vc.action_units = estimator::parse_action_units(opt.critic_action_units);
   vc.repeats = opt.repeats;
   vc.batch = opt.batch;
   vc.seed = opt.seed;
@@ -319,6 +322,10 @@ void register_variance(CLI::App& app) {
   sub->add_flag("--decompose", opt->decompose,
                 "Split the single-sample gradient's variance into state, action and trajectory "
                 "terms, on any task");
+  sub->add_option("--critic-action-units", opt->critic_action_units,
+                  "raw, or policy: the fitted and wrong critics read (a - mu(s)) / sigma")
+      ->check(CLI::IsMember({"raw", "policy"}))
+      ->capture_default_str();
   sub->add_option("--run", opt->run, "Measure the policy of this run (default: a fresh policy)");
   sub->add_option("--checkpoint", opt->checkpoint,
                   "Measure the policy of this checkpoint file (e.g. a run's snapshot)");

@@ -138,6 +138,17 @@ struct ReferenceBatch {
   VectorD adv;      // raw GAE advantages
 };
 
+// The actions of `ref` as the critic reads them: raw, or in policy units.
+Matrix critic_input(const CriticSource& c, const policy::GaussianPolicy& pi,
+                    const ReferenceBatch& ref) {
+  if (!c.policy_units) return ref.act;
+  policy::GaussianPolicy::Workspace ws;
+  const Matrix mean = pi.mean(ref.obs, ws);
+  Matrix z;
+  estimator::to_policy_units(ref.act, mean, c.sigma, z);
+  return z;
+}
+
 void reference_rollout(const Setup& s, Worker& w, int r, Index steps, Index col,
                        ReferenceBatch& out) {
   Rng rng(s.config.seed, kReferenceStream + static_cast<std::uint64_t>(r));
@@ -228,6 +239,10 @@ struct CriticSource {
   const critic::WideDeepCritic* net = nullptr;
   const Vector* params = nullptr;
   double scale = 1.0;  // c of c Q
+  // The run's critic_action_units: in policy units the critic reads
+  // z = (a - mu(s)) / sigma of the measured policy (sigma its per-dim std).
+  bool policy_units = false;
+  Vector sigma;
   std::unique_ptr<critic::WideDeepCritic> fitted_net;
   Vector fitted_params;
 };
@@ -256,7 +271,7 @@ double regression_coefficient(const VectorD& target, const estimator::RowVector&
 // samples), stopping early on its last critic_holdout share; c from the
 // held-out samples.
 void fit_critic(const RunSpec& spec, const DecompositionConfig& config, const ReferenceBatch& ref,
-                const VectorD& target, ThreadPool& pool, CriticSource& c) {
+                const Matrix& act, const VectorD& target, ThreadPool& pool, CriticSource& c) {
   const Index n = ref.obs.cols();
   c.fitted_net =
       std::make_unique<critic::WideDeepCritic>(critic_config(spec, ref.obs.rows(), ref.act.rows()));
@@ -273,16 +288,16 @@ void fit_critic(const RunSpec& spec, const DecompositionConfig& config, const Re
   const Index held =
       std::clamp<Index>(std::lround(std::max(spec.critic_holdout, 0.1) * n), 1, n / 2);
   const Index fit = n - held;
-  fitter.fit_early_stopping(c.fitted_params, adam, ref.obs.leftCols(fit), ref.act.leftCols(fit),
-                            y.head(fit), ref.obs.rightCols(held), ref.act.rightCols(held),
-                            y.tail(held), rng);
+  fitter.fit_early_stopping(c.fitted_params, adam, ref.obs.leftCols(fit), act.leftCols(fit),
+                            y.head(fit), ref.obs.rightCols(held), act.rightCols(held), y.tail(held),
+                            rng);
   c.kind = "fitted";
   c.net = c.fitted_net.get();
   c.params = &c.fitted_params;
   if (spec.critic_shrink) {
     estimator::CriticActionValue q(*c.net, *c.params);
     estimator::RowVector pred;
-    q.value(ref.obs.rightCols(held), ref.act.rightCols(held), pred);
+    q.value(ref.obs.rightCols(held), act.rightCols(held), pred);
     c.scale = regression_coefficient(target.tail(held), pred);
   }
 }
@@ -338,7 +353,7 @@ PresetPlan plan_preset(estimator::Preset preset, const DecompositionSubject& sub
     } else {
       estimator::CriticActionValue q(*critic.net, *critic.params, tr.spec().partition_statistic);
       MatrixD h;
-      q.hessian_statistic(ref.obs, ref.act, h);
+      q.hessian_statistic(ref.obs, critic_input(critic, tr.policy(), ref), h);
       const int k = p.spec.fixed_k > 0 ? p.spec.fixed_k
                                        : partition::auto_k(h, tr.spec().partition_tau,
                                                            tr.spec().partition_auto_rule);
@@ -473,7 +488,8 @@ struct Measured {
 
 // The two-way estimates of state i for every preset.
 void state_estimates(const Setup& s, const Measured& ms, Worker& w, int i, StateScratch& sc,
-                     std::unique_ptr<estimator::ActionValue>& q, StateResults& out) {
+                     estimator::ActionValue* q, estimator::PolicyUnitsActionValue* units,
+                     StateResults& out) {
   const int A = s.config.actions, T = s.config.continuations;
   const double dA = A, dT = T;
   const Index P = s.policy.num_params();
@@ -514,6 +530,7 @@ void state_estimates(const Setup& s, const Measured& ms, Worker& w, int i, State
     sc.w.setZero(P, A);
     if (plan.has_baseline()) {
       const bool stein = plan.spec.baseline == estimator::Baseline::kStein;
+      if (units != nullptr) units->set_policy(sc.mean, ms.critic.sigma);
       estimator::compute_baselines(*q, plan.spec.baseline, plan.joined, sc.obs_rep, sc.act, sc.mean,
                                    sc.baselines, stein ? &sc.qgrad : nullptr, sc.bws);
       const auto c = static_cast<Scalar>(ms.critic.scale);
@@ -545,7 +562,8 @@ void state_estimates(const Setup& s, const Measured& ms, Worker& w, int i, State
 }
 
 void measure_state(const Setup& s, const Measured& ms, Worker& w, int i, StateScratch& sc,
-                   std::unique_ptr<estimator::ActionValue>& q, StateResults& out) {
+                   estimator::ActionValue* q, estimator::PolicyUnitsActionValue* units,
+                   StateResults& out) {
   const int A = s.config.actions;
   Rng walk(s.config.seed, kStateStream + static_cast<std::uint64_t>(i));
   burn_in(s, w, walk);
@@ -558,7 +576,7 @@ void measure_state(const Setup& s, const Measured& ms, Worker& w, int i, StateSc
   s.policy.sample(sc.obs_rep, actions, sc.act, sc.xi, sc.actions_ws);
   sc.mean = sc.actions_ws.mean;
   continue_from_state(s, w, i, sc);
-  state_estimates(s, ms, w, i, sc, q, out);
+  state_estimates(s, ms, w, i, sc, q, units, out);
 }
 
 StateScratch make_scratch(const Setup& s) {
@@ -800,6 +818,8 @@ DecompositionReport decompose_variance(const DecompositionSubject& subject,
   for (auto p : config.estimators)
     needs_critic |= estimator::resolve_estimator(p, config.subspaces, std::nullopt, std::nullopt, m)
                         .needs_critic();
+  critic.policy_units = spec.critic_action_units == estimator::ActionUnits::kPolicy;
+  estimator::policy_std(s.policy.factor(), critic.sigma);
   if (needs_critic) {
     if (st.critic && !subject.fresh) {
       critic.kind = "run";
@@ -808,7 +828,7 @@ DecompositionReport decompose_variance(const DecompositionSubject& subject,
       critic.scale = spec.critic_shrink ? st.critic->baseline_scale : 1.0;
     } else {
       const VectorD target = (ref.adv.array() - adv_mean) / (adv_std + kAdvEpsilon);
-      fit_critic(spec, config, ref, target, pool, critic);
+      fit_critic(spec, config, ref, critic_input(critic, s.policy, ref), target, pool, critic);
     }
   }
   const std::optional<Partition> true_partition = workers[0].walker->true_partition();
@@ -827,11 +847,17 @@ DecompositionReport decompose_variance(const DecompositionSubject& subject,
   pool.run(config.threads, [&](int t) {
     Worker& w = workers[static_cast<size_t>(t)];
     StateScratch sc = make_scratch(s);
-    std::unique_ptr<estimator::ActionValue> q;
-    if (critic.net != nullptr)
-      q = std::make_unique<estimator::CriticActionValue>(*critic.net, *critic.params,
-                                                         spec.partition_statistic);
-    for (int i = t; i < config.states; i += config.threads) measure_state(s, ms, w, i, sc, q, res);
+    std::unique_ptr<estimator::CriticActionValue> raw;
+    std::unique_ptr<estimator::PolicyUnitsActionValue> units;
+    if (critic.net != nullptr) {
+      raw = std::make_unique<estimator::CriticActionValue>(*critic.net, *critic.params,
+                                                           spec.partition_statistic);
+      if (critic.policy_units) units = std::make_unique<estimator::PolicyUnitsActionValue>(*raw);
+    }
+    estimator::ActionValue* q =
+        units ? static_cast<estimator::ActionValue*>(units.get()) : raw.get();
+    for (int i = t; i < config.states; i += config.threads)
+      measure_state(s, ms, w, i, sc, q, units.get(), res);
   });
 
   rep.env = spec.env;

@@ -67,6 +67,10 @@
 // 95% intervals: percentile bootstrap resampling states (the same
 // resamples for every preset, so ratios are paired).
 //
+// The critic (the run's, or one fitted on the reference batch) reads its
+// actions in the run's critic_action_units: in policy units z = (a -
+// mu(s)) / sigma of the measured policy, as training's critic does.
+//
 // Task randomness inside an episode is part of the saved state, so
 // continuations share it; only the policy's noise differs between them.
 // That is exact for the MuJoCo tasks (deterministic dynamics) and for the
