@@ -138,17 +138,6 @@ struct ReferenceBatch {
   VectorD adv;      // raw GAE advantages
 };
 
-// The actions of `ref` as the critic reads them: raw, or in policy units.
-Matrix critic_input(const CriticSource& c, const policy::GaussianPolicy& pi,
-                    const ReferenceBatch& ref) {
-  if (!c.policy_units) return ref.act;
-  policy::GaussianPolicy::Workspace ws;
-  const Matrix mean = pi.mean(ref.obs, ws);
-  Matrix z;
-  estimator::to_policy_units(ref.act, mean, c.sigma, z);
-  return z;
-}
-
 void reference_rollout(const Setup& s, Worker& w, int r, Index steps, Index col,
                        ReferenceBatch& out) {
   Rng rng(s.config.seed, kReferenceStream + static_cast<std::uint64_t>(r));
@@ -246,6 +235,17 @@ struct CriticSource {
   std::unique_ptr<critic::WideDeepCritic> fitted_net;
   Vector fitted_params;
 };
+
+// The actions of `ref` as the critic reads them: raw, or in policy units.
+Matrix critic_input(const CriticSource& c, const policy::GaussianPolicy& pi,
+                    const ReferenceBatch& ref) {
+  if (!c.policy_units) return ref.act;
+  policy::GaussianPolicy::Workspace ws;
+  const Matrix mean = pi.mean(ref.obs, ws);
+  Matrix z;
+  estimator::to_policy_units(ref.act, mean, c.sigma, z);
+  return z;
+}
 
 critic::WideDeepConfig critic_config(const RunSpec& spec, Index obs_dim, Index act_dim) {
   critic::WideDeepConfig c;
