@@ -30,17 +30,6 @@ policy::GaussianPolicyConfig policy_config(const RunSpec& spec, Index obs_dim, I
   return p;
 }
 
-critic::WideDeepConfig critic_config(const RunSpec& spec, Index obs_dim, Index act_dim) {
-  critic::WideDeepConfig c;
-  c.obs_dim = obs_dim;
-  c.act_dim = act_dim;
-  c.state_hidden = to_index(spec.critic_hidden);
-  c.deep_hidden = to_index(spec.critic_hidden);
-  c.n_fm = spec.critic_fm;
-  c.activation = spec.activation;
-  return c;
-}
-
 CriticState initial_critic(const RunSpec& spec, Index obs_dim, Index act_dim, Rng& init) {
   critic::WideDeepCritic net(critic_config(spec, obs_dim, act_dim));
   const Index size = net.num_params();
@@ -71,6 +60,17 @@ partition::LearnerConfig learner_config(const RunSpec& spec,
 }
 
 }  // namespace
+
+critic::WideDeepConfig critic_config(const RunSpec& spec, Index obs_dim, Index act_dim) {
+  critic::WideDeepConfig c;
+  c.obs_dim = obs_dim;
+  c.act_dim = act_dim;
+  c.state_hidden = to_index(spec.critic_hidden);
+  c.deep_hidden = to_index(spec.critic_hidden);
+  c.n_fm = spec.critic_fm;
+  c.activation = spec.activation;
+  return c;
+}
 
 TrainState initial_state(const RunSpec& spec, const estimator::EstimatorSpec& estimator,
                          Index obs_dim, Index act_dim, const Partition& partition, int rank,

@@ -11,6 +11,7 @@
 #include <utility>
 
 #include "posa/algo/saved_policy.hpp"
+#include "posa/algo/state.hpp"
 #include "posa/algo/task.hpp"
 #include "posa/core/error.hpp"
 #include "posa/core/thread_pool.hpp"
@@ -245,17 +246,6 @@ Matrix critic_input(const CriticSource& c, const policy::GaussianPolicy& pi,
   Matrix z;
   estimator::to_policy_units(ref.act, mean, c.sigma, z);
   return z;
-}
-
-critic::WideDeepConfig critic_config(const RunSpec& spec, Index obs_dim, Index act_dim) {
-  critic::WideDeepConfig c;
-  c.obs_dim = obs_dim;
-  c.act_dim = act_dim;
-  c.state_hidden = {spec.critic_hidden.begin(), spec.critic_hidden.end()};
-  c.deep_hidden = c.state_hidden;
-  c.n_fm = spec.critic_fm;
-  c.activation = spec.activation;
-  return c;
 }
 
 // Least squares of the targets on the critic's predictions, clipped to [0, 1].

@@ -84,6 +84,11 @@ struct TrainState {
   std::optional<partition::PartitionLearner> learner;
 };
 
+// The critic's architecture under the specification (critic_hidden for
+// both its state network and its deep network, critic_fm, activation):
+// the one definition training and the variance decomposition share.
+critic::WideDeepConfig critic_config(const RunSpec& spec, Index obs_dim, Index act_dim);
+
 // A fresh state for a resolved specification: networks initialised from
 // the seed (the same on every rank), rank `rank`'s random stream;
 // `mean_factors` factor the policy's mean network (policy_factored).
