@@ -62,6 +62,7 @@ inline const std::map<std::string, std::pair<std::string, std::string>>& two_val
       {"critic_replay", {"1", "4"}},
       {"critic_holdout", {"0", "0.2"}},
       {"critic_shrink", {"false", "true"}},
+      {"critic_shrink_blocks", {"false", "true"}},
       {"critic_action_units", {"policy", "raw"}},
       {"partition_method", {"spectral", "greedy"}},
       {"partition_auto_rule", {"components", "linkage"}},

@@ -307,6 +307,56 @@ TEST(VarianceDecomposition, UsesTheRunsCriticAndPartition) {
   expect_same_interval(r.estimators[0].trajectory, r.estimators[1].trajectory, "asdg");
 }
 
+// One c per block: gadb's one block has stein's baseline Q, so its c is
+// the one c of the fitted critic; adfb's blocks each get theirs, in
+// [0, 1]; ppo has none. Without the option no preset has block scales.
+TEST(VarianceDecomposition, PerBlockShrinkFitsACoefficientPerBlock) {
+  const auto subject = quadratic_subject();
+  DecompositionConfig c = quadratic_config();
+  c.estimators = {Preset::kPpo, Preset::kGadb, Preset::kAdfb};
+  c.states = 64;
+  c.shrink_blocks = true;
+  const DecompositionReport r = algo::decompose_variance(subject, c);
+  EXPECT_EQ(r.critic, "fitted");
+  EXPECT_TRUE(r.estimators[0].block_scales.empty());
+  ASSERT_EQ(r.estimators[1].block_scales.size(), 1u);
+  EXPECT_NEAR(r.estimators[1].block_scales[0], r.baseline_scale, 1e-6);
+  ASSERT_EQ(r.estimators[2].block_scales.size(), 6u);
+  for (double v : r.estimators[2].block_scales) {
+    EXPECT_GE(v, 0.0);
+    EXPECT_LE(v, 1.0);
+  }
+  c.shrink_blocks = false;
+  const DecompositionReport one = algo::decompose_variance(subject, c);
+  for (const auto& e : one.estimators) EXPECT_TRUE(e.block_scales.empty()) << e.name;
+  expect_same_interval(r.estimators[0].total, one.estimators[0].total, "ppo");
+}
+
+// A run with one c per block: the decomposition uses the run's c, the
+// mean over each block's dims.
+TEST(VarianceDecomposition, PerBlockShrinkUsesTheRunsCoefficients) {
+  algo::RunSpec spec = testing::small_spec("Quadratic-m6-k2:horizon=20", "asdg", 3);
+  algo::set_setting(spec, "subspaces", "true");
+  spec.critic_shrink_blocks = true;
+  algo::Trainer trainer(spec);
+  while (!trainer.done()) trainer.iterate();
+  const VectorD& dims = trainer.state().critic->dim_scale;
+  ASSERT_GT(dims.maxCoeff(), 0.0);
+  const auto subject = algo::checkpoint_subject(trainer.checkpoint(), "a test run");
+  DecompositionConfig c = quadratic_config();
+  c.estimators = {Preset::kAsdg};
+  c.subspaces = estimator::parse_subspaces("true");  // the run's blocks
+  c.states = 32;
+  const DecompositionReport r = algo::decompose_variance(subject, c);
+  EXPECT_EQ(r.critic, "run");
+  const Partition& part = trainer.policy().partition();
+  ASSERT_EQ(r.estimators[0].block_scales.size(), static_cast<size_t>(part.num_blocks()));
+  for (int k = 0; k < part.num_blocks(); ++k) {
+    for (int d : part.block(k)) EXPECT_EQ(dims[d], dims[part.block(k)[0]]);  // one c per block
+    EXPECT_DOUBLE_EQ(r.estimators[0].block_scales[static_cast<size_t>(k)], dims[part.block(k)[0]]);
+  }
+}
+
 TEST(VarianceDecomposition, RejectsBadSizes) {
   const auto subject = hopper_subject();
   DecompositionConfig c = hopper_config(1);

@@ -10,6 +10,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <nlohmann/json.hpp>
+#include <optional>
 
 #include "commands.hpp"
 #include "posa/algo/saved_policy.hpp"
@@ -44,6 +45,7 @@ struct VarianceOptions {
   int horizon = 0;
   int threads = 2;
   int bootstrap = 1000;
+  std::optional<bool> shrink_blocks;
   // Which flags were given (the two modes take different ones).
   std::vector<std::string> given;
 };
@@ -51,8 +53,9 @@ struct VarianceOptions {
 // The flags only one of the modes takes.
 const std::vector<std::string> kBiasOnly{"--critic", "--critic-action-units", "--repeats",
                                          "--batch"};
-const std::vector<std::string> kDecomposeOnly{"--states",  "--actions",   "--continuations",
-                                              "--horizon", "--bootstrap", "--threads"};
+const std::vector<std::string> kDecomposeOnly{
+    "--states",    "--actions", "--continuations",       "--horizon",
+    "--bootstrap", "--threads", "--critic-shrink-blocks"};
 
 void check_mode_flags(const VarianceOptions& opt) {
   const auto& wrong = opt.decompose ? kBiasOnly : kDecomposeOnly;
@@ -132,6 +135,7 @@ void print_decomposition_json(const algo::DecompositionReport& r) {
     x["subspaces"] = e.subspaces;
     x["partition"] = e.partition;
     x["partition_source"] = e.partition_source;
+    if (!e.block_scales.empty()) x["block_scales"] = e.block_scales;
     x["total"] = interval_json(e.total);
     x["state"] = interval_json(e.state);
     x["action"] = interval_json(e.action);
@@ -168,7 +172,15 @@ void print_decomposition_table(const algo::DecompositionReport& r) {
       r.states, r.actions, r.continuations, r.horizon, r.trace_weight, r.gamma, r.lambda);
   std::printf("advantages: raw mean %.4g, std %.4g over a reference batch of %ld steps; critic %s",
               r.adv_mean, r.adv_std, r.reference_steps, r.critic.c_str());
-  if (r.critic != "none") std::printf(" (baselines from %.3g Q)", r.baseline_scale);
+  if (r.critic != "none") {
+    const bool per_block = std::any_of(r.estimators.begin(), r.estimators.end(),
+                                       [](const auto& e) { return !e.block_scales.empty(); });
+    if (!per_block) {
+      std::printf(" (baselines from %.3g Q)", r.baseline_scale);
+    } else {
+      std::printf(" (one c per block; see --json)");
+    }
+  }
   std::printf(
       "\n%ld environment steps in %.1f s on %d threads; 95%% bootstrap intervals over "
       "states (%d resamples)\n\n",
@@ -208,6 +220,7 @@ int run_decomposition(const VarianceOptions& opt) {
   if (!opt.subspaces.empty()) c.subspaces = estimator::parse_subspaces(opt.subspaces);
   c.reference_steps = opt.fit_samples;
   c.fit_epochs = opt.fit_epochs;
+  c.shrink_blocks = opt.shrink_blocks;
   const algo::DecompositionSubject subject = decomposition_subject(opt);
   const algo::DecompositionReport rep = algo::decompose_variance(subject, c);
   if (opt.json) {
@@ -326,6 +339,10 @@ void register_variance(CLI::App& app) {
                   "raw, or policy: the fitted and wrong critics read (a - mu(s)) / sigma")
       ->check(CLI::IsMember({"raw", "policy"}))
       ->capture_default_str();
+  sub->add_option(
+      "--critic-shrink-blocks", opt->shrink_blocks,
+      "--decompose: true, each block's baselines from its own c (fitted on reference "
+      "samples the critic did not see, or the run's); false, one c (default: the run's)");
   sub->add_option("--run", opt->run, "Measure the policy of this run (default: a fresh policy)");
   sub->add_option("--checkpoint", opt->checkpoint,
                   "Measure the policy of this checkpoint file (e.g. a run's snapshot)");

@@ -394,6 +394,8 @@ long RunSpec::num_iterations() const {
 void RunSpec::validate() const {
   for (const auto& s : settings()) s.check(*this);
   POSA_REQUIRE(ranks >= 1, "the number of ranks must be at least 1");
+  POSA_REQUIRE(!critic_shrink_blocks || critic_shrink,
+               "critic_shrink_blocks needs critic_shrink (one c per block is a kind of shrink)");
   POSA_REQUIRE(!stop_at_return || eval_every > 0,
                "stop_at_return needs evaluations: set eval_every");
   POSA_REQUIRE(eval_every == 0 || ranks == 1,

@@ -8,6 +8,7 @@
 #include "posa/algo/gae.hpp"
 #include "posa/core/error.hpp"
 #include "posa/core/rng.hpp"
+#include "posa/estimator/shrink.hpp"
 
 namespace posa::algo {
 namespace {
@@ -63,7 +64,9 @@ CriticWork::CriticWork(const RunSpec& spec, const CriticState& critic, Workers& 
       q(critic.model.net, critic.model.params, spec.partition_statistic),
       units(q),
       policy_units(spec.critic_action_units == estimator::ActionUnits::kPolicy),
-      draw(static_cast<size_t>(spec.batch_size())) {
+      draw(static_cast<size_t>(spec.batch_size())),
+      shrink_sums(MatrixD::Zero(5, critic.model.net.act_dim())),
+      block_scale(VectorD::Zero(critic.model.net.act_dim())) {
   fitter.use_pool(&workers.envs.pool());
   fitter.use_communicator(&workers.comm);
 }
@@ -141,16 +144,30 @@ namespace {
 
 // The next batch's c: least squares of Ahat on this batch's predictions,
 // made before the critic saw it, over all ranks, clipped to [0, 1].
-double regression_coefficient(const RolloutBuffer& b, dist::Communicator& comm) {
-  const auto a = b.adv.cast<double>().array();
-  const auto p = b.q.transpose().cast<double>().array();
-  double sums[5] = {a.sum(), p.sum(), (a * p).sum(), p.square().sum(),
-                    static_cast<double>(a.size())};
-  comm.sum(sums, 5);
-  const double n = sums[4];
-  const double cov = sums[2] / n - (sums[0] / n) * (sums[1] / n);
-  const double var = sums[3] / n - (sums[1] / n) * (sums[1] / n);
-  return var > 0 ? std::clamp(cov / var, 0.0, 1.0) : 0.0;
+double regression_coefficient(const RolloutBuffer& b, CriticWork& critic,
+                              dist::Communicator& comm) {
+  auto sums = critic.shrink_sums.leftCols(1);
+  estimator::regression_sums(b.adv, Eigen::Map<const Matrix>(b.q.data(), 1, b.q.size()),
+                             critic.shrink_sums);
+  comm.sum(sums.data(), 5);
+  return estimator::shrink_coefficient(sums);
+}
+
+// One c per block (critic_shrink_blocks): this batch's baselines scaled by
+// the c that each block's dims carry from the batches before, then every
+// block's c refitted on this batch's unscaled baselines, for the next one.
+void shrink_per_block(const Partition& partition, RolloutBuffer& b, bool stein, CriticWork& critic,
+                      CriticState& cs, dist::Communicator& comm, IterationStats& stats) {
+  const int k = partition.num_blocks();
+  estimator::regression_sums(b.adv, b.baselines, critic.shrink_sums);
+  comm.sum(critic.shrink_sums.data(), 5 * static_cast<Index>(k));
+  estimator::block_scales(partition, cs.dim_scale, critic.block_scale);
+  estimator::scale_baselines(partition, critic.block_scale, b.baselines,
+                             stein ? &b.qgrad : nullptr);
+  stats.baseline_scale = cs.dim_scale.mean();  // over the dims, as used (a block's c on its dims)
+  for (int j = 0; j < k; ++j)
+    critic.block_scale[j] = estimator::shrink_coefficient(critic.shrink_sums.col(j));
+  estimator::spread_to_dims(partition, critic.block_scale, cs.dim_scale);
 }
 
 // sigma of the policy as it stands, into critic.std.
@@ -189,13 +206,17 @@ void compute_baselines(const RunSpec& spec, const estimator::EstimatorSpec& esti
   stats.baseline_scale = 1.0;
   if (!spec.critic_shrink) return;
   // Every baseline is linear in Q, so scaling the baselines (and dQ/da)
-  // by c is fitting them with the critic c Q.
+  // by c is fitting them with the critic c Q (estimator/shrink.hpp).
   CriticState& cs = *state.critic;
+  if (spec.critic_shrink_blocks) {
+    shrink_per_block(state.policy.partition(), b, stein, *critic, cs, comm, stats);
+    return;
+  }
   const auto c = static_cast<Scalar>(cs.baseline_scale);
   b.baselines *= c;
   if (stein) b.qgrad *= c;
   stats.baseline_scale = cs.baseline_scale;
-  cs.baseline_scale = regression_coefficient(b, comm);
+  cs.baseline_scale = regression_coefficient(b, *critic, comm);
 }
 
 namespace {

@@ -43,7 +43,8 @@ CriticState initial_critic(const RunSpec& spec, Index obs_dim, Index act_dim, Rn
                                 .act = Matrix::Zero(act_dim, slots),
                                 .adv = Vector::Zero(slots),
                                 .filled = 0},
-                     .baseline_scale = 0.0};
+                     .baseline_scale = 0.0,
+                     .dim_scale = VectorD::Zero(act_dim)};
 }
 
 partition::LearnerConfig learner_config(const RunSpec& spec,
@@ -180,6 +181,13 @@ void transfer_critic(Transfer& t, TrainState& s, const RunSpec& spec) {
     t.seconds(c.baseline_scale);
     POSA_REQUIRE(c.baseline_scale >= 0 && c.baseline_scale <= 1,
                  t.what() + ": baseline scale out of [0, 1]");
+  }
+  if (spec.critic_shrink_blocks) {
+    for (Index i = 0; i < c.dim_scale.size(); ++i) {
+      t.seconds(c.dim_scale[i]);
+      POSA_REQUIRE(c.dim_scale[i] >= 0 && c.dim_scale[i] <= 1,
+                   t.what() + ": a block's baseline scale is out of [0, 1]");
+    }
   }
 }
 

@@ -19,6 +19,7 @@
 #include "posa/estimator/action_value.hpp"
 #include "posa/estimator/baselines.hpp"
 #include "posa/estimator/policy_gradient.hpp"
+#include "posa/estimator/shrink.hpp"
 #include "posa/io/bytes.hpp"
 #include "posa/io/checkpoint.hpp"
 #include "posa/partition/split.hpp"
@@ -229,6 +230,12 @@ struct CriticSource {
   const critic::WideDeepCritic* net = nullptr;
   const Vector* params = nullptr;
   double scale = 1.0;  // c of c Q
+  // With critic_shrink_blocks: the run's c per action dim (its checkpoint),
+  // or for a fitted critic its held-out advantages (the reference batch's
+  // last held_target.size() samples), on which each preset's blocks get
+  // their c.
+  VectorD dim_scale;
+  VectorD held_target;
   // The run's critic_action_units: in policy units the critic reads
   // z = (a - mu(s)) / sigma of the measured policy (sigma its per-dim std).
   bool policy_units = false;
@@ -250,11 +257,15 @@ Matrix critic_input(const CriticSource& c, const policy::GaussianPolicy& pi,
 
 // Least squares of the targets on the critic's predictions, clipped to [0, 1].
 double regression_coefficient(const VectorD& target, const estimator::RowVector& q) {
-  const auto a = target.array();
-  const auto p = q.transpose().cast<double>().array();
-  const double cov = (a * p).mean() - a.mean() * p.mean();
-  const double var = p.square().mean() - p.mean() * p.mean();
-  return var > 0 ? std::clamp(cov / var, 0.0, 1.0) : 0.0;
+  MatrixD sums(5, 1);
+  estimator::regression_sums(target.cast<Scalar>(), Eigen::Map<const Matrix>(q.data(), 1, q.size()),
+                             sums);
+  return estimator::shrink_coefficient(sums.col(0));
+}
+
+// Whether each block of a preset gets its own c.
+bool shrink_blocks(const RunSpec& spec, const DecompositionConfig& config) {
+  return config.shrink_blocks.value_or(spec.critic_shrink && spec.critic_shrink_blocks);
 }
 
 // A wide & deep critic fitted on the reference batch (never the measured
@@ -289,6 +300,7 @@ void fit_critic(const RunSpec& spec, const DecompositionConfig& config, const Re
     estimator::RowVector pred;
     q.value(ref.obs.rightCols(held), act.rightCols(held), pred);
     c.scale = regression_coefficient(target.tail(held), pred);
+    if (shrink_blocks(spec, config)) c.held_target = target.tail(held);
   }
 }
 
@@ -300,6 +312,7 @@ struct PresetPlan {
   Partition joined;     // joined with the covariance's blocks: the baselines'
   std::string source;
   std::unique_ptr<policy::GaussianPolicy> policy;  // the measured policy under `joined`
+  VectorD block_scale;  // c per block of `joined` (critic_shrink_blocks); else empty
   [[nodiscard]] bool has_baseline() const { return spec.baseline != estimator::Baseline::kNone; }
 };
 
@@ -322,6 +335,38 @@ Partition join_with_covariance(const Partition& part, const policy::GaussianPoli
   return Partition::from_labels(labels);
 }
 
+// One c per block of the plan's baseline partition (critic_shrink_blocks):
+// the mean of the run's c over each block's dims, or the regression of
+// reference advantages that the critic did not see (a fitted critic's
+// held-out ones, or the whole batch for the run's critic) on each block's
+// baseline there (never the measured samples).
+VectorD block_scales_of(const PresetPlan& p, const policy::GaussianPolicy& pi,
+                        const ReferenceBatch& ref, const CriticSource& c) {
+  const int k = p.joined.num_blocks();
+  VectorD scale = VectorD::Zero(k);
+  if (c.dim_scale.size() > 0) {
+    estimator::block_scales(p.joined, c.dim_scale, scale);
+    return scale;
+  }
+  const Index held = c.held_target.size();
+  const Matrix obs = ref.obs.rightCols(held), act = ref.act.rightCols(held);
+  policy::GaussianPolicy::Workspace ws;
+  const Matrix mean = pi.mean(obs, ws);
+  estimator::CriticActionValue raw(*c.net, *c.params);
+  estimator::PolicyUnitsActionValue units(raw);
+  if (c.policy_units) units.set_policy(mean, c.sigma);
+  estimator::ActionValue& q = c.policy_units ? static_cast<estimator::ActionValue&>(units) : raw;
+  const bool stein = p.spec.baseline == estimator::Baseline::kStein;
+  Matrix baselines, qgrad;
+  estimator::BaselineWorkspace bws;
+  estimator::compute_baselines(q, p.spec.baseline, p.joined, obs, act, mean, baselines,
+                               stein ? &qgrad : nullptr, bws);
+  MatrixD sums(5, k);
+  estimator::regression_sums(c.held_target.cast<Scalar>(), baselines, sums);
+  for (int j = 0; j < k; ++j) scale[j] = estimator::shrink_coefficient(sums.col(j));
+  return scale;
+}
+
 PresetPlan plan_preset(estimator::Preset preset, const DecompositionSubject& subject,
                        const DecompositionConfig& config, const ReferenceBatch& ref,
                        CriticSource& critic, const std::optional<Partition>& true_partition) {
@@ -333,7 +378,8 @@ PresetPlan plan_preset(estimator::Preset preset, const DecompositionSubject& sub
       .partition = Partition::single_block(m),
       .joined = Partition::single_block(m),
       .source = "fixed",
-      .policy = nullptr};
+      .policy = nullptr,
+      .block_scale = {}};
   if (p.spec.source == estimator::PartitionSource::kLearned) {
     const estimator::EstimatorSpec& run = tr.estimator();
     if (!subject.fresh && run.source == estimator::PartitionSource::kLearned &&
@@ -357,6 +403,8 @@ PresetPlan plan_preset(estimator::Preset preset, const DecompositionSubject& sub
   p.joined = join_with_covariance(p.partition, tr.policy());
   p.policy = std::make_unique<policy::GaussianPolicy>(tr.policy().config(), p.joined);
   p.policy->params() = tr.policy().params();
+  if (shrink_blocks(tr.spec(), config) && p.has_baseline())
+    p.block_scale = block_scales_of(p, tr.policy(), ref, critic);
   return p;
 }
 
@@ -523,7 +571,13 @@ void state_estimates(const Setup& s, const Measured& ms, Worker& w, int i, State
       if (units != nullptr) units->set_policy(sc.mean, ms.critic.sigma);
       estimator::compute_baselines(*q, plan.spec.baseline, plan.joined, sc.obs_rep, sc.act, sc.mean,
                                    sc.baselines, stein ? &sc.qgrad : nullptr, sc.bws);
-      const auto c = static_cast<Scalar>(ms.critic.scale);
+      // One c for every block, or each block its own (then applied here).
+      auto c = static_cast<Scalar>(ms.critic.scale);
+      if (plan.block_scale.size() > 0) {
+        estimator::scale_baselines(plan.joined, plan.block_scale, sc.baselines,
+                                   stein ? &sc.qgrad : nullptr);
+        c = 1;
+      }
       for (int j = 0; j < A; ++j) {
         sc.act1 = sc.act.col(j);
         sc.adv1 = -c * sc.baselines.col(j);
@@ -816,6 +870,11 @@ DecompositionReport decompose_variance(const DecompositionSubject& subject,
       critic.net = &st.critic->model.net;
       critic.params = &st.critic->model.params;
       critic.scale = spec.critic_shrink ? st.critic->baseline_scale : 1.0;
+      if (spec.critic_shrink && spec.critic_shrink_blocks) {
+        critic.dim_scale = st.critic->dim_scale;
+      } else if (shrink_blocks(spec, config)) {
+        critic.held_target = (ref.adv.array() - adv_mean) / (adv_std + kAdvEpsilon);
+      }
     } else {
       const VectorD target = (ref.adv.array() - adv_mean) / (adv_std + kAdvEpsilon);
       fit_critic(spec, config, ref, critic_input(critic, s.policy, ref), target, pool, critic);
@@ -878,6 +937,7 @@ DecompositionReport decompose_variance(const DecompositionSubject& subject,
     e.partition = p.joined.to_string();
     e.partition_source = p.source;
     e.subspaces = p.joined.num_blocks();
+    e.block_scales.assign(p.block_scale.data(), p.block_scale.data() + p.block_scale.size());
     rep.estimators.push_back(e);
   }
   summarise(config, res, plans, rep);

@@ -73,7 +73,8 @@ struct Case {
   const char* estimator;
   const char* subspaces;  // "" for the preset's
   const char* baseline;
-  const char* units = "raw";  // critic_action_units
+  const char* units = "raw";   // critic_action_units
+  bool shrink_blocks = false;  // critic_shrink_blocks
 };
 
 // Allocations made by one training iteration once the buffers have their
@@ -85,6 +86,7 @@ long allocations_per_iteration(const Case& run, Shape shape) {
   algo::set_setting(c, "subspaces", run.subspaces);
   algo::set_setting(c, "baseline", run.baseline);
   algo::set_setting(c, "critic_action_units", run.units);
+  c.critic_shrink_blocks = run.shrink_blocks;
   c.envs = 2;
   c.threads = 2;
   c.steps_per_iteration = shape.steps_per_env * c.envs;
@@ -135,6 +137,7 @@ INSTANTIATE_TEST_SUITE_P(Presets, NoAllocationTest,
                                            Case{"Quadratic-m12-k3", "asdg", "true", "stein"},
                                            Case{"Quadratic-m12-k3", "asdg", "true", "", "policy"},
                                            Case{"Hopper-v4", "gadb", "", "", "policy"},
+                                           Case{"Quadratic-m12-k3", "adfb", "", "", "raw", true},
                                            Case{"PointMass-n6:collision=1", "asdg", "true", ""}));
 
 // A learned partition: the partition learner's split runs once per
@@ -144,7 +147,8 @@ INSTANTIATE_TEST_SUITE_P(Presets, NoAllocationTest,
 TEST(NoAllocation, LearnedPartitionAllocatesOnlyOncePerIteration) {
   for (const Case run :
        {Case{"Quadratic-m12-k3", "asdg", "auto", ""}, Case{"2x-Hopper-v4", "asdg", "2", ""},
-        Case{"Quadratic-m12-k3", "asdg", "auto", "", "policy"}})
+        Case{"Quadratic-m12-k3", "asdg", "auto", "", "policy"},
+        Case{"Quadratic-m12-k3", "asdg", "auto", "", "policy", true}})
     for (const Shape shape :
          {Shape{}, Shape{.steps_per_env = 256}, Shape{.epochs = 6, .critic_epochs = 6}}) {
       const long made = allocations_per_iteration(run, shape);

@@ -117,6 +117,10 @@ using Strings = std::vector<std::string>;
     "baselines from c Q, c the previous batch's regression coefficient of the advantages on the "  \
     "critic, clipped to [0, 1] (0 in the first iteration); fixed before the batch is drawn, so "   \
     "the estimators stay unbiased")                                                                \
+  X(critic_shrink_blocks, bool, false, "", any(),                                                  \
+    "with critic_shrink, one c per block: block k's baselines from c_k Q, c_k the previous "       \
+    "batch's regression coefficient of the advantages on b_k, clipped to [0, 1], kept per "       \
+    "action dim across partition changes")                                                         \
   X(critic_action_units, estimator::ActionUnits, estimator::ActionUnits::kPolicy, "", any(),       \
     "the critic's action input: raw (a) or policy (z = (a - mu(s)) / sigma, per dim, under the "   \
     "policy that drew the batch; the replay re-expressed under the current policy each "           \

@@ -62,6 +62,11 @@ struct CriticWork {
   policy::GaussianPolicy::Workspace policy_ws, policy_tail_ws;
   Matrix replay_mean;
   Matrix replay_z;  // the replay's actions in policy units, act_dim x replay columns
+  // The shrink coefficients' regression sums, 5 x act_dim (a column per
+  // block; the first for the one c of critic_shrink), and one c per block
+  // (act_dim, the first K used).
+  MatrixD shrink_sums;
+  VectorD block_scale;
   CriticWork(const RunSpec& spec, const CriticState& critic, Workers& workers);
 };
 

@@ -62,6 +62,10 @@ struct CriticState {
   // c of this iteration's baselines c Q (RunSpec::critic_shrink), fitted on
   // the previous batch; 0 before the first.
   double baseline_scale = 0.0;
+  // With critic_shrink_blocks, each action dim's c instead (c_i = c_k of
+  // the block k that held i when it was fitted; a block's c is the mean of
+  // its dims'), act_dim; 0 before the first batch.
+  VectorD dim_scale;
 };
 
 struct TrainState {

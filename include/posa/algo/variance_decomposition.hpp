@@ -126,6 +126,10 @@ struct DecompositionConfig {
   // no critic): steps in total, and the critic's epochs.
   int reference_steps = 16384;
   int fit_epochs = 30;
+  // One c per block (critic_shrink_blocks) or one for all; unset: the
+  // run's. A run's own per-block c where it has them, else fitted on
+  // reference samples the critic did not see.
+  std::optional<bool> shrink_blocks;
   // A deliberately wrong variant for the tests: no correction for the
   // within-state noise (state and action terms biased upwards).
   bool skip_noise_correction = false;
@@ -143,6 +147,9 @@ struct DecomposedEstimator {
   std::string partition;         // the baselines' blocks (joined with the covariance's)
   std::string partition_source;  // fixed, true, run, learned
   int subspaces = 1;
+  // With critic_shrink_blocks, c of each block of `partition`; else empty
+  // (every block's baselines from the report's baseline_scale Q).
+  std::vector<double> block_scales;
   // Per-sample traces.
   Interval total, state, action, trajectory;
   Interval state_share, action_share, trajectory_share;  // of the total
