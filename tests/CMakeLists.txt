@@ -23,6 +23,8 @@ foreach(plugin ${POSA_TEST_PLUGINS})
   add_dependencies(posa_tests posa_test_${plugin})
 endforeach()
 if(POSA_SANITIZE)
+  # Fewer repeats of the slowest process-level loops (test_fault_injection.cpp).
+  target_compile_definitions(posa_tests PRIVATE POSA_TESTS_SANITIZED)
   # Leaks inside system libraries the tests load (lsan.supp says which).
   gtest_discover_tests(posa_tests DISCOVERY_TIMEOUT 60
     PROPERTIES ENVIRONMENT "LSAN_OPTIONS=suppressions=${CMAKE_CURRENT_SOURCE_DIR}/lsan.supp")

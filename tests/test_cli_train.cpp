@@ -33,6 +33,15 @@ const std::string kSmall =
 const std::string kHopper =
     "--env Hopper-v4 --envs 2 --threads 2 --steps-per-iteration 512 --minibatches 8 --epochs 4 "
     "--quiet --seed 4";
+// Its iterations: the interruption comes after the fifth. Under the
+// sanitizers an iteration takes about 5 times as long, so half as many
+// leave the same margin in time.
+#ifdef POSA_TESTS_SANITIZED
+constexpr int kHopperIterations = 30;
+#else
+constexpr int kHopperIterations = 60;
+#endif
+const std::string kHopperSteps = " --steps " + std::to_string(512 * kHopperIterations);
 
 TEST(CliTrain, AsdgLogsItsCriticAndQuotesThePartition) {
   const fs::path d = fresh_dir("asdg");
@@ -118,12 +127,12 @@ TEST(CliTrain, WritesTheRunDirectoryAndResumesToTheSameRows) {
 
   // A run stopped by Ctrl-C resumes to the same rows as the uninterrupted one.
   const fs::path full = fresh_dir("full"), c = fresh_dir("c");
-  r = run_cli("train " + kHopper + " --steps 30720 --out " + full.string());
+  r = run_cli("train " + kHopper + kHopperSteps + " --out " + full.string());
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const auto hopper_rows = read_lines(full / "progress.csv");
-  ASSERT_EQ(hopper_rows.size(), 61u);
+  ASSERT_EQ(hopper_rows.size(), static_cast<size_t>(kHopperIterations + 1));
   // Interrupted after its fifth iteration's row, however slow the machine.
-  r = testing::run_cli_interrupted("train " + kHopper + " --steps 30720 --out " + c.string(),
+  r = testing::run_cli_interrupted("train " + kHopper + kHopperSteps + " --out " + c.string(),
                                    {(c / "progress.csv").string()}, 6);
   ASSERT_EQ(r.exit_code, 130) << "the run was not interrupted (it may have finished first)\n"
                               << r.output;

@@ -47,6 +47,19 @@ const std::string kLong =
     "train --env Quadratic-m4-k2 --envs 2 --threads 1 --steps-per-iteration 256 --minibatches 4 "
     "--epochs 8 --seed 7 --quiet --steps 10240";
 
+// Under the sanitizers (about 5x slower per process) the disk-full loop
+// fails every other write and the kill loop runs 3 times, not 6: the
+// release build's run covers every write and point, and the sanitizers
+// see each kind of write and of recovery. (Measured under ASan on 2
+// cores: 52 s and 42 s with every repeat, the suite's two slowest.)
+#ifdef POSA_TESTS_SANITIZED
+constexpr int kWriteStride = 2;
+constexpr int kKills = 3;
+#else
+constexpr int kWriteStride = 1;
+constexpr int kKills = 6;
+#endif
+
 std::string read_text(const fs::path& p) {
   std::ifstream in(p, std::ios::binary);
   std::stringstream s;
@@ -99,7 +112,7 @@ void expect_same_run(const fs::path& d, const fs::path& clean, const std::string
 TEST(FaultInjection, DiskFullAtEachWriteLosesNothing) {
   const fs::path& clean = clean_run(kRun);
   int writes = 0;
-  for (int n = 1; n <= 40; ++n) {
+  for (int n = 1; n <= 40; n += kWriteStride) {
     const fs::path d = fresh_dir("full-" + std::to_string(n));
     const auto cut = run_cli(kRun + " --out " + d.string(), "POSA_FAIL_WRITE=" + std::to_string(n));
     if (cut.exit_code == 0) break;  // fewer than n writes: every one was failed once
@@ -115,13 +128,13 @@ TEST(FaultInjection, DiskFullAtEachWriteLosesNothing) {
   }
   // config.json, the logs' headers, five checkpoints, four rows, two
   // evaluations and best.posa at least.
-  EXPECT_GE(writes, 15);
+  EXPECT_GE(writes, 15 - kWriteStride + 1);
 }
 
 TEST(FaultInjection, KillDashNineOfTrainAtRandomPointsThenRerun) {
   const fs::path& clean = clean_run(kLong);
   std::mt19937 random(2026);
-  for (int k = 0; k < 6; ++k) {
+  for (int k = 0; k < kKills; ++k) {
     const fs::path d = fresh_dir("kill-" + std::to_string(k));
     // Killed once its log has 1 to 30 rows (of 40), however slow the machine.
     const int rows = std::uniform_int_distribution<int>(2, 31)(random);
