@@ -50,6 +50,7 @@ inline const std::map<std::string, std::pair<std::string, std::string>>& two_val
       {"activation", {"relu", "tanh"}},
       {"init_log_std", {"-0.5", "0"}},
       {"policy_factored", {"false", "true"}},
+      {"time_input", {"true", "false"}},
       {"subspaces", {"2", "auto"}},
       {"baseline", {"stein", "rb"}},
       {"covariance", {"block", "diag"}},

@@ -34,6 +34,18 @@ double final_value(const RunSpec& spec, TrainState& state, RolloutBuffer& b,
   return state.value.net.forward(state.value.params.data(), b.final_obs, b.final_value_cache)(0, 0);
 }
 
+// The value network's input for the environments' current observations:
+// state.obs, or with time_input [state.obs; tau] in b.value_step.
+const Matrix& current_value_input(const RunSpec& spec, const TrainState& state, RolloutBuffer& b,
+                                  const env::VecEnv& envs) {
+  if (!spec.time_input) return state.obs;
+  const Index d = state.obs.rows();
+  b.value_step.topRows(d) = state.obs;
+  for (Index e = 0; e < spec.envs; ++e)
+    b.value_step(d, e) = time_left(envs.env(static_cast<int>(e)));
+  return b.value_step;
+}
+
 // The step's flags and rewards into column t of the buffer.
 void record_step(const RunSpec& spec, TrainState& state, RolloutBuffer& b, Workers& w, Index t) {
   const env::VecEnv& envs = w.envs;
@@ -42,7 +54,10 @@ void record_step(const RunSpec& spec, TrainState& state, RolloutBuffer& b, Worke
     b.terminated(e, t) = envs.terminated()[ee];
     b.truncated(e, t) = envs.truncated()[ee];
     b.dones[ee] = (envs.terminated()[ee] || envs.truncated()[ee]) ? 1 : 0;
-    if (envs.truncated()[ee]) b.final_values(e, t) = final_value(spec, state, b, envs, e);
+    // With the time input the episode's last observation has no time left:
+    // its value is 0 exactly, and the limit is the end of the task.
+    if (envs.truncated()[ee])
+      b.final_values(e, t) = spec.time_input ? 0.0 : final_value(spec, state, b, envs, e);
   }
   if (spec.scale_reward) {
     state.reward_scaler.scale(envs.rewards(), b.dones, b.scaled_rewards, true,
@@ -63,6 +78,7 @@ CriticWork::CriticWork(const RunSpec& spec, const CriticState& critic, Workers& 
       q(critic.model.net, critic.model.params, spec.partition_statistic),
       units(q),
       policy_units(spec.critic_action_units == estimator::ActionUnits::kPolicy),
+      time_input(spec.time_input),
       draw(static_cast<size_t>(spec.batch_size())) {
   fitter.use_pool(&workers.envs.pool());
   fitter.use_communicator(&workers.comm);
@@ -103,8 +119,13 @@ void collect(const RunSpec& spec, TrainState& state, RolloutBuffer& b, Workers& 
     b.act.middleCols(t * n, n) = b.act_step;
     b.xi.middleCols(t * n, n) = b.xi_step;
     b.logp.middleCols(t * n, n) = b.logp_step;
+    const Matrix& value_in = current_value_input(spec, state, b, w.envs);
+    if (spec.time_input) {
+      b.value_obs.middleCols(t * n, n) = value_in;
+      b.tau.middleCols(t * n, n) = value_in.bottomRows(1);
+    }
     b.values.col(t) =
-        v.net.forward(v.params.data(), state.obs, b.value_cache).transpose().cast<double>();
+        v.net.forward(v.params.data(), value_in, b.value_cache).transpose().cast<double>();
     lap.to(times.inference);
     w.envs.step(b.act_step);
     record_step(spec, state, b, w, t);
@@ -112,7 +133,9 @@ void collect(const RunSpec& spec, TrainState& state, RolloutBuffer& b, Workers& 
     lap.to(times.env_step);
   }
   b.last_values =
-      v.net.forward(v.params.data(), state.obs, b.value_cache).transpose().cast<double>();
+      v.net.forward(v.params.data(), current_value_input(spec, state, b, w.envs), b.value_cache)
+          .transpose()
+          .cast<double>();
 }
 
 double compute_advantages(const RunSpec& spec, RolloutBuffer& b, dist::Communicator& comm) {
@@ -180,12 +203,13 @@ void compute_baselines(const RunSpec& spec, const estimator::EstimatorSpec& esti
   // The critic as it stood before it saw this batch (docs/ESTIMATORS.md: no
   // sample's baseline may depend on its own action through the fit).
   estimator::ActionValue& q = batch_critic(state, b, *critic);
-  q.value(b.obs, b.act, b.q);
+  const Matrix& obs = value_input(spec, b);  // the critic's state, [s; tau] with time_input
+  q.value(obs, b.act, b.q);
   stats.critic_explained_variance =
       explained_variance(b.adv.cast<double>().array(), b.q.transpose().cast<double>().array());
   const bool stein = estimator.baseline == estimator::Baseline::kStein;
-  estimator::compute_baselines(q, estimator.baseline, state.policy.partition(), b.obs, b.act,
-                               b.mean, b.baselines, stein ? &b.qgrad : nullptr, critic->baselines);
+  estimator::compute_baselines(q, estimator.baseline, state.policy.partition(), obs, b.act, b.mean,
+                               b.baselines, stein ? &b.qgrad : nullptr, critic->baselines);
   stats.baseline_scale = 1.0;
   if (!spec.critic_shrink) return;
   // Every baseline is linear in Q, so scaling the baselines (and dQ/da)
@@ -210,8 +234,9 @@ void store_batch(const RunSpec& spec, TrainState& state, const RolloutBuffer& b,
   const Index held = spec.critic_holdout_size(), fitted = batch - held;
   const Index ring = state.iteration % spec.critic_replay;
   const Index slot = ring * fitted;
+  const Matrix& obs = value_input(spec, b);
   if (held == 0) {
-    r.obs.middleCols(slot, batch) = b.obs;
+    r.obs.middleCols(slot, batch) = obs;
     r.act.middleCols(slot, batch) = b.act;
     r.adv.segment(slot, batch) = b.adv;
   } else {
@@ -221,7 +246,7 @@ void store_batch(const RunSpec& spec, TrainState& state, const RolloutBuffer& b,
     for (Index j = 0; j < batch; ++j) {
       const Index src = critic.draw[static_cast<size_t>(j)];
       const Index dst = j < held ? held_slot + j : slot + j - held;
-      r.obs.col(dst) = b.obs.col(src);
+      r.obs.col(dst) = obs.col(src);
       r.act.col(dst) = b.act.col(src);
       r.adv[dst] = b.adv[src];
     }
@@ -229,11 +254,13 @@ void store_batch(const RunSpec& spec, TrainState& state, const RolloutBuffer& b,
   r.filled = std::min<long>(r.filled + 1, spec.critic_replay);
 }
 
-// mu(s) of every replayed observation into critic.replay_mean, in chunks
+// mu(s) of every replayed observation (obs: the policy's rows of the
+// replay) into critic.replay_mean, in chunks
 // of a fixed width: one forward pass over the whole replay (8192 columns
 // by default) makes Eigen's matrix products take their scratch from the
 // heap, every iteration; 256 columns stay on the stack.
-void replay_means(const policy::GaussianPolicy& policy, const Matrix& obs, CriticWork& critic) {
+void replay_means(const policy::GaussianPolicy& policy, const Eigen::Ref<const Matrix>& obs,
+                  CriticWork& critic) {
   constexpr Index kChunk = 256;
   const Index cols = obs.cols();
   critic.replay_mean.resize(policy.act_dim(), cols);
@@ -251,7 +278,8 @@ const Matrix& replay_inputs(const TrainState& state, CriticWork& critic) {
   const CriticReplay& r = state.critic->replay;
   if (!critic.policy_units) return r.act;
   current_std(state, critic);
-  replay_means(state.policy, r.obs, critic);
+  // The policy does not read the time input: the replay's first obs_dim rows.
+  replay_means(state.policy, r.obs.topRows(state.policy.obs_dim()), critic);
   estimator::to_policy_units(r.act, critic.replay_mean, critic.std, critic.replay_z);
   return critic.replay_z;
 }
@@ -295,7 +323,7 @@ void update_partition(TrainState& state, const RolloutBuffer& b, CriticWork& cri
   // The statistic reads V(s), a function of the state alone, so the
   // action input (raw here, even in policy units) does not change it; in
   // policy units V V^T is the Hessian in z.
-  critic.q.hessian_statistic(b.obs, b.act, critic.hessian,
+  critic.q.hessian_statistic(critic.time_input ? b.value_obs : b.obs, b.act, critic.hessian,
                              comm.size() > 1 ? std::function<void(MatrixD&)>(average) : nullptr);
   const Partition& next = state.learner->update(critic.hessian);
   // The next rollout samples under the new partition, so its old
@@ -356,6 +384,11 @@ RolloutBuffer make_rollout_buffer(const RunSpec& spec, Index obs_dim, Index act_
   b.scaled_rewards.setZero(n);
   b.dones.assign(static_cast<size_t>(n), 0);
   b.final_obs.setZero(obs_dim, 1);
+  if (spec.time_input) {
+    b.tau.setZero(1, batch);
+    b.value_obs.setZero(obs_dim + 1, batch);
+    b.value_step.setZero(obs_dim + 1, n);
+  }
   fit_blocks(b, k);
   return b;
 }

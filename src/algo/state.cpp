@@ -1,5 +1,6 @@
 #include "posa/algo/state.hpp"
 
+#include <algorithm>
 #include <cmath>
 
 #include "posa/core/error.hpp"
@@ -72,6 +73,11 @@ partition::LearnerConfig learner_config(const RunSpec& spec,
 
 }  // namespace
 
+Scalar time_left(const env::Env& env) {
+  const double limit = env.horizon();
+  return static_cast<Scalar>(std::clamp((limit - env.elapsed_steps()) / limit, 0.0, 1.0));
+}
+
 TrainState initial_state(const RunSpec& spec, const estimator::EstimatorSpec& estimator,
                          Index obs_dim, Index act_dim, const Partition& partition, int rank,
                          std::vector<policy::MeanFactor> mean_factors) {
@@ -79,7 +85,8 @@ TrainState initial_state(const RunSpec& spec, const estimator::EstimatorSpec& es
   policy.mean_factors = std::move(mean_factors);
   POSA_REQUIRE(spec.gamma.has_value(), "initial_state needs a resolved specification (gamma)");
   const auto r = static_cast<std::uint64_t>(rank);
-  nn::Mlp value_net(obs_dim, to_index(spec.value_hidden), 1, spec.activation);
+  const Index value_dim = value_input_dim(spec, obs_dim);
+  nn::Mlp value_net(value_dim, to_index(spec.value_hidden), 1, spec.activation);
   const Index value_size = value_net.num_params();
   TrainState s{.rng = Rng(spec.seed, kTrainStream + kTrainStreamPerRank * r),
                .obs = Matrix::Zero(obs_dim, spec.envs),
@@ -95,7 +102,7 @@ TrainState initial_state(const RunSpec& spec, const estimator::EstimatorSpec& es
   Rng init(spec.seed, kInitStream);
   s.policy.init(init);
   s.value.net.init_orthogonal(s.value.params.data(), init, std::sqrt(2.0f), 1.0f);
-  if (estimator.needs_critic()) s.critic = initial_critic(spec, obs_dim, act_dim, init);
+  if (estimator.needs_critic()) s.critic = initial_critic(spec, value_dim, act_dim, init);
   if (estimator.source == estimator::PartitionSource::kLearned)
     s.learner.emplace(static_cast<int>(act_dim), learner_config(spec, estimator));
   return s;

@@ -35,6 +35,10 @@ RunSpec validated(RunSpec spec, const dist::Communicator& comm) {
 // The specification with the estimator's and the task's choices made, so
 // that the run's config.json says exactly what ran.
 RunSpec resolved(RunSpec spec, const env::VecEnv& envs) {
+  const env::Env& task = envs.env(0);
+  POSA_REQUIRE(!spec.time_input || task.horizon() >= 1,
+               "time_input needs a task with an episode limit; " + task.id() +
+                   " has none (its horizon is " + std::to_string(task.horizon()) + ")");
   if (!spec.gamma) spec.gamma = envs.env(0).default_discount();
   const estimator::EstimatorSpec e =
       estimator::resolve_estimator(spec.estimator, spec.subspaces, spec.baseline, spec.covariance,
@@ -126,18 +130,22 @@ void episode_stats(const RolloutBuffer& b, IterationStats& stats) {
 MemoryEstimate estimate_memory(const RunSpec& spec, const estimator::EstimatorSpec& estimator,
                                Index obs_dim, Index act_dim) {
   const double o = static_cast<double>(obs_dim), a = static_cast<double>(act_dim);
+  // The value network's and the critic's state input, and the rollout's
+  // copy of it with the time input.
+  const double ov = static_cast<double>(value_input_dim(spec, obs_dim));
+  const double time_copy = spec.time_input ? ov + 1 : 0;
   const double batch = static_cast<double>(spec.steps_per_iteration) / spec.ranks;
   const double minibatch = batch / spec.minibatches;
   const bool critic = estimator.needs_critic();
   MemoryEstimate m;
   // Per sample: floats (observation, six of the action's size, four
   // scalars), five doubles, two flags and the permutation's index.
-  m.rollout = batch * (4 * (o + 6 * a + 4) + 5 * 8 + 2 + 8);
+  m.rollout = batch * (4 * (o + 6 * a + 4 + time_copy) + 5 * 8 + 2 + 8);
   const double policy = layer_params(o, spec.policy_hidden, a) + a * a;
-  const double value = layer_params(o, spec.value_hidden, 1);
-  const double critic_params = critic ? layer_params(o, spec.critic_hidden, 1) +
-                                            layer_params(o + a, spec.critic_hidden, 1) +
-                                            static_cast<double>(spec.critic_fm) * (o + a + 1)
+  const double value = layer_params(ov, spec.value_hidden, 1);
+  const double critic_params = critic ? layer_params(ov, spec.critic_hidden, 1) +
+                                            layer_params(ov + a, spec.critic_hidden, 1) +
+                                            static_cast<double>(spec.critic_fm) * (ov + a + 1)
                                       : 0;
   // Parameters, gradient, two Adam moments and two half-minibatch gradients.
   m.networks = 4 * 6 * (policy + value + critic_params);
@@ -145,7 +153,7 @@ MemoryEstimate estimate_memory(const RunSpec& spec, const estimator::EstimatorSp
   m.activations =
       4 * 4 * minibatch * (units(spec.policy_hidden) + units(spec.value_hidden)) +
       (critic ? 4 * 4 * 2 * batch / spec.critic_minibatches * units(spec.critic_hidden) : 0);
-  m.replay = critic ? 4 * spec.critic_replay * batch * (o + a + 1) : 0;
+  m.replay = critic ? 4 * spec.critic_replay * batch * (ov + a + 1) : 0;
   return m;
 }
 
@@ -254,7 +262,16 @@ void Trainer::load(const io::Checkpoint& ck) {
   const auto read = [&](const std::string& name, const SectionBody& body) {
     io::ByteReader r(ck.get(name), "checkpoint section '" + name + "'");
     Transfer t(r);
-    body(t);
+    try {
+      body(t);
+    } catch (const Error& e) {
+      // The value network's and the critic's sizes follow from settings
+      // of the configuration; a mismatch names them.
+      if (name != "value" && name != "critic") throw;
+      throw Error(std::string(e.what()) + " (the configuration's time_input is " +
+                  (spec_.time_input ? "true" : "false") +
+                  "; it, the hidden sizes and the task set the network's sizes)");
+    }
     r.expect_end();
   };
   transfer_sections(state_, spec_, envs_, 0, read);

@@ -34,6 +34,7 @@ void gather(const Minibatch& m, MinibatchHalf& half) {
   for (Index j = 0; j < half.obs.cols(); ++j) {
     const Index s = m.ws.perm[static_cast<size_t>(offset + j)];
     half.obs.col(j) = b.obs.col(s);
+    if (m.spec.time_input) half.value_obs.col(j) = b.value_obs.col(s);
     half.act.col(j) = b.act.col(s);
     half.logp_old.col(j) = b.logp.col(s);
     // Per-block advantages A_k = Ahat - b_k (b = 0 without a baseline).
@@ -70,7 +71,8 @@ ValueLoss value_loss(Scalar v, Scalar ret, Scalar v_old, Scalar clip, bool clip_
 // sum: its share of the minibatch mean) and its gradient.
 void value_half(const Minibatch& m, MinibatchHalf& half) {
   const ValueModel& vm = m.state.value;
-  const auto& v = vm.net.forward(vm.params.data(), half.obs, half.value_cache);
+  const Matrix& in = m.spec.time_input ? half.value_obs : half.obs;
+  const auto& v = vm.net.forward(vm.params.data(), in, half.value_cache);
   const auto clip = static_cast<Scalar>(m.spec.clip);
   const auto scale = static_cast<Scalar>(m.spec.value_coef / m.spec.minibatch_size());
   double total = 0.0;
@@ -79,8 +81,7 @@ void value_half(const Minibatch& m, MinibatchHalf& half) {
     total += static_cast<double>(l.loss);
     half.grad_v(0, j) = scale * l.grad;
   }
-  vm.net.backward(vm.params.data(), half.obs, half.value_cache, half.grad_v,
-                  half.value_grad.data());
+  vm.net.backward(vm.params.data(), in, half.value_cache, half.grad_v, half.value_grad.data());
   half.value_loss = total;
 }
 
@@ -217,6 +218,7 @@ UpdateWorkspace make_update_workspace(const RunSpec& spec, const TrainState& sta
     half.begin = mb * h / 2;
     const Index cols = mb * (h + 1) / 2 - half.begin;
     half.obs.setZero(obs_dim, cols);
+    if (spec.time_input) half.value_obs.setZero(obs_dim + 1, cols);
     half.act.setZero(act_dim, cols);
     half.xi.setZero(act_dim, cols);
     half.qgrad.setZero(act_dim, cols);

@@ -80,6 +80,9 @@ struct Setup {
   RewardScale reward;
   double gamma = 0.0, lambda = 0.0;
   int horizon = 1;
+  // RunSpec::time_input: the value network and the critic also read the
+  // time left in the episode, and the end of a truncated one is terminal.
+  bool time_input = false;
 };
 
 // One thread's environments and buffers.
@@ -91,6 +94,7 @@ struct Worker {
   nn::Mlp::Cache value_cache;             // batches of one
   VectorD raw, act_d;
   Matrix obs1, act1, xi1;
+  Matrix value1;  // [obs1; tau] (time_input)
   long env_steps = 0;
 };
 
@@ -104,8 +108,23 @@ Worker make_worker(const Setup& s, int copies) {
   return w;
 }
 
-double value_of(const Setup& s, Worker& w, const Matrix& obs) {
-  return static_cast<double>(s.value.net.forward(s.value.params.data(), obs, w.value_cache)(0, 0));
+// V of one observation with tau, the time left in its episode (read only
+// with time_input).
+double value_of(const Setup& s, Worker& w, const Matrix& obs, Scalar tau) {
+  if (!s.time_input)
+    return static_cast<double>(
+        s.value.net.forward(s.value.params.data(), obs, w.value_cache)(0, 0));
+  w.value1.resize(obs.rows() + 1, 1);
+  w.value1.topRows(obs.rows()) = obs;
+  w.value1(obs.rows(), 0) = tau;
+  return static_cast<double>(
+      s.value.net.forward(s.value.params.data(), w.value1, w.value_cache)(0, 0));
+}
+
+// Whether a step ends the episode with nothing left to bootstrap: a
+// termination, and with the time input also a truncation (no time left).
+bool terminal(const Setup& s, const env::StepResult& r) {
+  return r.terminated || (s.time_input && r.truncated);
 }
 
 // One step of the policy from w.raw on the walker; resets after an episode end.
@@ -136,6 +155,8 @@ void burn_in(const Setup& s, Worker& w, Rng& rng) {
 struct ReferenceBatch {
   Matrix obs, act;  // as the policy saw them
   VectorD adv;      // raw GAE advantages
+  Matrix state;     // time_input: [obs; tau], the critic's state input (else empty)
+  [[nodiscard]] const Matrix& critic_state() const { return state.size() > 0 ? state : obs; }
 };
 
 void reference_rollout(const Setup& s, Worker& w, int r, Index steps, Index col,
@@ -147,14 +168,19 @@ void reference_rollout(const Setup& s, Worker& w, int r, Index steps, Index col,
   for (Index t = 0; t < steps; ++t) {
     w.observe(w.raw, w.obs1);
     out.obs.col(col + t) = w.obs1.col(0);
-    v(t) = value_of(s, w, w.obs1);
+    const Scalar tau = time_left(*w.walker);
+    if (s.time_input) {
+      out.state.col(col + t).head(w.obs1.rows()) = w.obs1.col(0);
+      out.state(w.obs1.rows(), col + t) = tau;
+    }
+    v(t) = value_of(s, w, w.obs1, tau);
     const env::StepResult step = walk_step(s, w, rng);
     out.act.col(col + t) = w.act1.col(0);
     reward(t) = s.reward(step.reward);
-    term[static_cast<size_t>(t)] = step.terminated ? 1 : 0;
+    term[static_cast<size_t>(t)] = terminal(s, step) ? 1 : 0;
     done[static_cast<size_t>(t)] = (step.terminated || step.truncated) ? 1 : 0;
     w.observe(w.raw, w.obs1);
-    v_next(t) = value_of(s, w, w.obs1);
+    v_next(t) = value_of(s, w, w.obs1, time_left(*w.walker));
     if (step.terminated || step.truncated) w.walker->reset(rng.next_u64(), span_of(w.raw));
   }
   // GAE backwards, the trace cut at episode ends; the last step bootstraps.
@@ -171,7 +197,8 @@ ReferenceBatch reference_batch(const Setup& s, std::vector<Worker>& workers, Thr
   const int rollouts = std::min(kReferenceRollouts, s.config.reference_steps);
   const Index per = s.config.reference_steps / rollouts;
   ReferenceBatch b{Matrix(s.policy.obs_dim(), per * rollouts),
-                   Matrix(s.policy.act_dim(), per * rollouts), VectorD(per * rollouts)};
+                   Matrix(s.policy.act_dim(), per * rollouts), VectorD(per * rollouts),
+                   Matrix(s.time_input ? s.policy.obs_dim() + 1 : 0, per * rollouts)};
   const int threads = static_cast<int>(workers.size());
   pool.run(threads, [&](int t) {
     for (int r = t; r < rollouts; r += threads)
@@ -273,8 +300,9 @@ double regression_coefficient(const VectorD& target, const estimator::RowVector&
 void fit_critic(const RunSpec& spec, const DecompositionConfig& config, const ReferenceBatch& ref,
                 const Matrix& act, const VectorD& target, ThreadPool& pool, CriticSource& c) {
   const Index n = ref.obs.cols();
+  const Matrix& obs = ref.critic_state();
   c.fitted_net =
-      std::make_unique<critic::WideDeepCritic>(critic_config(spec, ref.obs.rows(), ref.act.rows()));
+      std::make_unique<critic::WideDeepCritic>(critic_config(spec, obs.rows(), ref.act.rows()));
   c.fitted_params.setZero(c.fitted_net->num_params());
   Rng rng(config.seed, kFitStream);
   c.fitted_net->init(c.fitted_params.data(), rng);
@@ -288,8 +316,8 @@ void fit_critic(const RunSpec& spec, const DecompositionConfig& config, const Re
   const Index held =
       std::clamp<Index>(std::lround(std::max(spec.critic_holdout, 0.1) * n), 1, n / 2);
   const Index fit = n - held;
-  fitter.fit_early_stopping(c.fitted_params, adam, ref.obs.leftCols(fit), act.leftCols(fit),
-                            y.head(fit), ref.obs.rightCols(held), act.rightCols(held), y.tail(held),
+  fitter.fit_early_stopping(c.fitted_params, adam, obs.leftCols(fit), act.leftCols(fit),
+                            y.head(fit), obs.rightCols(held), act.rightCols(held), y.tail(held),
                             rng);
   c.kind = "fitted";
   c.net = c.fitted_net.get();
@@ -297,7 +325,7 @@ void fit_critic(const RunSpec& spec, const DecompositionConfig& config, const Re
   if (spec.critic_shrink) {
     estimator::CriticActionValue q(*c.net, *c.params);
     estimator::RowVector pred;
-    q.value(ref.obs.rightCols(held), act.rightCols(held), pred);
+    q.value(obs.rightCols(held), act.rightCols(held), pred);
     c.scale = regression_coefficient(target.tail(held), pred);
   }
 }
@@ -353,7 +381,7 @@ PresetPlan plan_preset(estimator::Preset preset, const DecompositionSubject& sub
     } else {
       estimator::CriticActionValue q(*critic.net, *critic.params, tr.spec().partition_statistic);
       MatrixD h;
-      q.hessian_statistic(ref.obs, critic_input(critic, tr.policy(), ref), h);
+      q.hessian_statistic(ref.critic_state(), critic_input(critic, tr.policy(), ref), h);
       const int k = p.spec.fixed_k > 0 ? p.spec.fixed_k
                                        : partition::auto_k(h, tr.spec().partition_tau,
                                                            tr.spec().partition_auto_rule);
@@ -398,6 +426,10 @@ struct StateScratch {
   MatrixD raw_batch;  // obs_dim x A T
   Matrix obs_rep, act, xi, mean, act1, obs_batch, act_batch, xi_batch, factor, logp1, ones, adv1,
       xi_col, qgrad1, baselines, qgrad;
+  // time_input: the state's time left, the critic's [obs; tau] replicated,
+  // and the value network's input for the continuations.
+  Scalar tau = 1;
+  Matrix state_rep, value_batch;
   std::vector<Rng> noise;  // a stream per continuation
   VectorD adv, coef, v_prev, ahat;
   std::vector<std::uint8_t> alive, dones;
@@ -425,7 +457,7 @@ void continue_from_state(const Setup& s, Worker& w, int i, StateScratch& sc) {
                                static_cast<std::uint64_t>(c % T));
     sc.act_batch.col(c) = sc.act.col(c / T);
   }
-  const double v0 = value_of(s, w, w.obs1);
+  const double v0 = value_of(s, w, w.obs1, sc.tau);
   sc.v_prev.setConstant(n, v0);
   sc.adv.setZero(n);
   sc.coef.setOnes(n);
@@ -439,11 +471,17 @@ void continue_from_state(const Setup& s, Worker& w, int i, StateScratch& sc) {
           {sc.raw_batch.col(c).data(), static_cast<size_t>(sc.raw_batch.rows())});
       ++w.env_steps;
       sc.adv(c) += sc.coef(c) * (s.reward(r.reward) - sc.v_prev(c));  // the rest after V(o_{t+1})
-      sc.dones[static_cast<size_t>(c)] = r.terminated ? 2 : (r.truncated ? 1 : 0);
+      sc.dones[static_cast<size_t>(c)] = terminal(s, r) ? 2 : (r.truncated ? 1 : 0);
     }
     w.observe(sc.raw_batch, sc.obs_batch);
-    const Matrix& v =
-        s.value.net.forward(s.value.params.data(), sc.obs_batch, sc.batch_value_cache);
+    if (s.time_input) {
+      sc.value_batch.resize(sc.obs_batch.rows() + 1, n);
+      sc.value_batch.topRows(sc.obs_batch.rows()) = sc.obs_batch;
+      for (int c = 0; c < n; ++c)
+        sc.value_batch(sc.obs_batch.rows(), c) = time_left(*w.copies[static_cast<size_t>(c)]);
+    }
+    const Matrix& v = s.value.net.forward(
+        s.value.params.data(), s.time_input ? sc.value_batch : sc.obs_batch, sc.batch_value_cache);
     for (int c = 0; c < n; ++c) {
       const auto cc = static_cast<size_t>(c);
       if (sc.alive[cc] == 0) continue;
@@ -531,7 +569,8 @@ void state_estimates(const Setup& s, const Measured& ms, Worker& w, int i, State
     if (plan.has_baseline()) {
       const bool stein = plan.spec.baseline == estimator::Baseline::kStein;
       if (units != nullptr) units->set_policy(sc.mean, ms.critic.sigma);
-      estimator::compute_baselines(*q, plan.spec.baseline, plan.joined, sc.obs_rep, sc.act, sc.mean,
+      estimator::compute_baselines(*q, plan.spec.baseline, plan.joined,
+                                   s.time_input ? sc.state_rep : sc.obs_rep, sc.act, sc.mean,
                                    sc.baselines, stein ? &sc.qgrad : nullptr, sc.bws);
       const auto c = static_cast<Scalar>(ms.critic.scale);
       for (int j = 0; j < A; ++j) {
@@ -572,6 +611,12 @@ void measure_state(const Setup& s, const Measured& ms, Worker& w, int i, StateSc
   sc.saved = saved.take();
   w.observe(w.raw, w.obs1);
   sc.obs_rep = w.obs1.replicate(1, A);
+  sc.tau = time_left(*w.walker);
+  if (s.time_input) {
+    sc.state_rep.resize(w.obs1.rows() + 1, A);
+    sc.state_rep.topRows(w.obs1.rows()) = sc.obs_rep;
+    sc.state_rep.bottomRows(1).setConstant(sc.tau);
+  }
   Rng actions(s.config.seed, kActionStream + static_cast<std::uint64_t>(i));
   s.policy.sample(sc.obs_rep, actions, sc.act, sc.xi, sc.actions_ws);
   sc.mean = sc.actions_ws.mean;
@@ -794,7 +839,8 @@ DecompositionReport decompose_variance(const DecompositionSubject& subject,
           .lambda = spec.gae_lambda,
           .horizon = config.horizon > 0
                          ? config.horizon
-                         : default_decomposition_horizon(*spec.gamma, spec.gae_lambda)};
+                         : default_decomposition_horizon(*spec.gamma, spec.gae_lambda),
+          .time_input = spec.time_input};
   DecompositionReport rep;
   env::RewardScaler scaler = st.reward_scaler;
   if (subject.fresh && (spec.normalize_obs || spec.scale_reward))

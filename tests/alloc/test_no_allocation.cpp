@@ -74,6 +74,7 @@ struct Case {
   const char* subspaces;  // "" for the preset's
   const char* baseline;
   const char* units = "raw";  // critic_action_units
+  bool time_input = false;
 };
 
 // Allocations made by one training iteration once the buffers have their
@@ -85,6 +86,7 @@ long allocations_per_iteration(const Case& run, Shape shape) {
   algo::set_setting(c, "subspaces", run.subspaces);
   algo::set_setting(c, "baseline", run.baseline);
   algo::set_setting(c, "critic_action_units", run.units);
+  c.time_input = run.time_input;
   c.envs = 2;
   c.threads = 2;
   c.steps_per_iteration = shape.steps_per_env * c.envs;
@@ -127,15 +129,18 @@ TEST_P(NoAllocationTest, SteadyStateIterationDoesNotAllocateInItsLoops) {
   EXPECT_EQ(allocations_per_iteration(run, {.epochs = 6, .critic_epochs = 6}), base);
 }
 
-INSTANTIATE_TEST_SUITE_P(Presets, NoAllocationTest,
-                         ::testing::Values(Case{"Hopper-v4", "ppo", "", ""},
-                                           Case{"Hopper-v4", "gadb", "", ""},
-                                           Case{"Quadratic-m12-k3", "adfb", "", ""},
-                                           Case{"Quadratic-m12-k3", "asdg", "true", ""},
-                                           Case{"Quadratic-m12-k3", "asdg", "true", "stein"},
-                                           Case{"Quadratic-m12-k3", "asdg", "true", "", "policy"},
-                                           Case{"Hopper-v4", "gadb", "", "", "policy"},
-                                           Case{"PointMass-n6:collision=1", "asdg", "true", ""}));
+INSTANTIATE_TEST_SUITE_P(
+    Presets, NoAllocationTest,
+    ::testing::Values(Case{"Hopper-v4", "ppo", "", ""}, Case{"Hopper-v4", "gadb", "", ""},
+                      Case{"Quadratic-m12-k3", "adfb", "", ""},
+                      Case{"Quadratic-m12-k3", "asdg", "true", ""},
+                      Case{"Quadratic-m12-k3", "asdg", "true", "stein"},
+                      Case{"Quadratic-m12-k3", "asdg", "true", "", "policy"},
+                      Case{"Hopper-v4", "gadb", "", "", "policy"},
+                      Case{"PointMass-n6:collision=1", "asdg", "true", ""},
+                      // The time input, with truncations in the rollout.
+                      Case{"Quadratic-m12-k3:horizon=50", "asdg", "true", "", "policy", true},
+                      Case{"Hopper-v4", "gadb", "", "", "raw", true}));
 
 // A learned partition: the partition learner's split runs once per
 // iteration and builds its partition on the heap; nothing in the step or

@@ -23,10 +23,16 @@ struct RolloutBuffer {
   Matrix xi;    // act_dim x batch: their normal draws, act = mu(s) + L xi
   Matrix logp;  // K x batch: per-block log-probabilities under the partition drawn with
   Matrix mean;  // act_dim x batch: mu(s)
+  // RunSpec::time_input only (0 rows otherwise): the time left in the
+  // episode at each observation, (T - t) / T, and the value network's and
+  // the critic's input, the observation with it appended (not normalised).
+  Matrix tau;        // 1 x batch
+  Matrix value_obs;  // (obs_dim + 1) x batch: [obs; tau]
   // Written by collect(), per environment and step (envs x steps_per_env):
   MatrixD rewards;       // rewards, scaled when RunSpec::scale_reward
   MatrixD values;        // V(s_t)
-  MatrixD final_values;  // V of a truncated episode's last observation (only there)
+  MatrixD final_values;  // V of a truncated episode's last observation (only there; 0 with
+                         // time_input, where no time is left: docs/ESTIMATORS.md)
   MatrixT<std::uint8_t> terminated, truncated;
   VectorD last_values;                  // envs: V of the observations after the last step
   std::vector<double> episode_returns;  // raw returns of this rank's episodes that ended
@@ -45,11 +51,18 @@ struct RolloutBuffer {
   // collect()'s per-step scratch.
   Matrix act_step, xi_step, logp_step;  // act_dim (K) x envs
   Matrix final_obs;                     // obs_dim x 1
+  Matrix value_step;                    // (obs_dim + 1) x envs: [obs; tau] (time_input)
   VectorD scaled_rewards;               // envs
   std::vector<std::uint8_t> dones;      // envs
   policy::GaussianPolicy::Workspace policy_ws;
   nn::Mlp::Cache value_cache, final_value_cache;
 };
+
+// The value network's and the critic's input for the batch: value_obs
+// with time_input, obs otherwise.
+inline const Matrix& value_input(const RunSpec& spec, const RolloutBuffer& b) {
+  return spec.time_input ? b.value_obs : b.obs;
+}
 
 // Buffers for a (resolved) specification's batch with K blocks.
 RolloutBuffer make_rollout_buffer(const RunSpec& spec, Index obs_dim, Index act_dim, Index k);

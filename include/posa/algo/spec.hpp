@@ -92,6 +92,10 @@ using Strings = std::vector<std::string>;
     "oracle ablation: each of the task's true action blocks gets a mean that sees only its own "   \
     "observation dims (tasks that know them: PointMass, composites), the hidden units split "      \
     "evenly among the blocks")                                                                     \
+  X(time_input, bool, false, "", any(),                                                            \
+    "the value network and the critic also read the time left in the episode, (T - t) / T, T the " \
+    "task's episode limit and t its elapsed steps (the policy does not); the end of a truncated "  \
+    "episode is then terminal (docs/ESTIMATORS.md)")                                               \
   /* the estimator (docs/ESTIMATORS.md); unset: the preset's choice */                             \
   X(subspaces, std::optional<estimator::Subspaces>, std::nullopt, "", any(),                       \
     "action blocks K: a number, auto (learned K) or true (the task's known partition); "           \

@@ -52,6 +52,7 @@ struct CriticWork {
   estimator::CriticActionValue q;           // the critic network on its own inputs
   estimator::PolicyUnitsActionValue units;  // q in raw units, from policy units
   bool policy_units = false;
+  bool time_input = false;  // the critic's state is [s; tau] (RunSpec::time_input)
   estimator::BaselineWorkspace baselines;
   MatrixD hessian;          // the partition's statistic, act_dim x act_dim
   std::vector<Index> draw;  // a permutation of the batch (held-out draw)

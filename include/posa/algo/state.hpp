@@ -28,7 +28,8 @@
 
 namespace posa::algo {
 
-// The state-value network V(s): obs_dim -> 1.
+// The state-value network V(s): obs_dim -> 1; with RunSpec::time_input
+// V(s, tau): obs_dim + 1 -> 1, tau the time left in the episode.
 struct ValueModel {
   nn::Mlp net;
   Vector params;
@@ -36,7 +37,8 @@ struct ValueModel {
   void load(io::ByteReader& in) { net.load(in, params.data()); }
 };
 
-// The wide & deep advantage critic Q(s, a).
+// The wide & deep advantage critic Q(s, a); with time_input its state is
+// [s; tau] (obs_dim + 1).
 struct CriticModel {
   critic::WideDeepCritic net;
   Vector params;
@@ -49,7 +51,7 @@ struct CriticModel {
 // samples go to the ring's last critic_replay * holdout columns, the rest
 // to its first ones, so that both sets are contiguous.
 struct CriticReplay {
-  Matrix obs;       // obs_dim x critic_replay * batch
+  Matrix obs;       // obs_dim (+ 1 with time_input: [s; tau]) x critic_replay * batch
   Matrix act;       // act_dim x critic_replay * batch
   Vector adv;       // critic_replay * batch normalised advantages
   long filled = 0;  // batches in the ring, at most critic_replay
@@ -83,6 +85,17 @@ struct TrainState {
   std::optional<CriticState> critic;
   std::optional<partition::PartitionLearner> learner;
 };
+
+// The input size of the value network and of the critic's state: the
+// observation's, and one more for the time left with time_input.
+inline Index value_input_dim(const RunSpec& spec, Index obs_dim) {
+  return obs_dim + (spec.time_input ? 1 : 0);
+}
+
+// The time left in env's episode, (T - t) / T with T its episode limit
+// (horizon) and t its elapsed steps, clamped to [0, 1] (a task that
+// truncates late reads 0 past its limit).
+Scalar time_left(const env::Env& env);
 
 // A fresh state for a resolved specification: networks initialised from
 // the seed (the same on every rank), rank `rank`'s random stream;

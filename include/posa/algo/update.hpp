@@ -27,6 +27,7 @@ namespace posa::algo {
 struct MinibatchHalf {
   Index begin = 0;      // first column within the minibatch
   Matrix obs, act;      // obs_dim, act_dim x cols
+  Matrix value_obs;     // obs_dim + 1 x cols: [obs; tau] (time_input only)
   Matrix logp_old;      // K x cols
   Matrix adv;           // K x cols: per-block advantages A - b_k
   Matrix xi, qgrad;     // act_dim x cols (stein only)

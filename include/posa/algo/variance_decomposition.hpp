@@ -27,7 +27,10 @@
 //       A_ijk = sum_{t < L} (gamma lambda)^t delta_t,
 //       delta_t = r_t + gamma (1 - term_t) V(o_{t+1}) - V(o_t),
 //     the sum stopping at an episode end. L defaults to the smallest with
-//     (gamma lambda)^L < 0.01 (1 when gamma lambda = 0).
+//     (gamma lambda)^L < 0.01 (1 when gamma lambda = 0). A run with
+//     time_input reads V(o, tau) and the critic at [s; tau], tau the time
+//     left in the episode of each copy (load_state restores its elapsed
+//     steps), and a truncation is terminal there as in its training.
 //   - Rewards pass through the run's frozen reward scaler, observations
 //     through its frozen normaliser. Training normalises advantages per
 //     batch; here one mean and standard deviation, those of a separate
