@@ -180,15 +180,18 @@ TEST(CliCompare, ChecksEverySettingOfAnExistingRun) {
     {
       const auto [value, other] = arm_and_other(s);
       // An arm must be a run that can start (compare checks it first):
-      // a return target needs evaluations.
+      // a return target needs evaluations, a KL target no annealing.
       const bool needs_eval = s.name == "stop_at_return";
-      const std::string arm =
-          "ppo:" + std::string(s.name) + "=" + value + (needs_eval ? ":eval_every=1" : "");
+      const bool needs_constant_lr = s.name == "kl_target";
+      const std::string arm = "ppo:" + std::string(s.name) + "=" + value +
+                              (needs_eval ? ":eval_every=1" : "") +
+                              (needs_constant_lr ? ":anneal_lr=false" : "");
       algo::RunSpec run;
       run.env = "Quadratic-m4-k2";
       run.seed = 2;
       run.steps = 2048;
       if (needs_eval) run.eval_every = 1;
+      if (needs_constant_lr) run.anneal_lr = false;
       s.set(run, other);
       std::string dir_name = arm;
       for (char& c : dir_name) c = c == ':' ? '_' : c == '=' ? '-' : c;

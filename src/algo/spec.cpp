@@ -396,6 +396,16 @@ void RunSpec::validate() const {
   POSA_REQUIRE(ranks >= 1, "the number of ranks must be at least 1");
   POSA_REQUIRE(!critic_shrink_blocks || critic_shrink,
                "critic_shrink_blocks needs critic_shrink (one c per block is a kind of shrink)");
+  POSA_REQUIRE(lr_min <= lr_max, "lr_min (" + Codec<double>::format(lr_min) +
+                                     ") must be at most lr_max (" + Codec<double>::format(lr_max) +
+                                     ")");
+  POSA_REQUIRE(!kl_target || !anneal_lr,
+               "kl_target and anneal_lr are two schedules of the learning rate: set anneal_lr "
+               "false to use kl_target");
+  POSA_REQUIRE(!kl_target || (learning_rate >= lr_min && learning_rate <= lr_max),
+               "with kl_target, learning_rate (" + Codec<double>::format(learning_rate) +
+                   ") must lie in [lr_min, lr_max] = [" + Codec<double>::format(lr_min) + ", " +
+                   Codec<double>::format(lr_max) + "]");
   POSA_REQUIRE(!stop_at_return || eval_every > 0,
                "stop_at_return needs evaluations: set eval_every");
   POSA_REQUIRE(eval_every == 0 || ranks == 1,

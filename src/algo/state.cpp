@@ -84,6 +84,7 @@ TrainState initial_state(const RunSpec& spec, const estimator::EstimatorSpec& es
   const Index value_size = value_net.num_params();
   TrainState s{.rng = Rng(spec.seed, kTrainStream + kTrainStreamPerRank * r),
                .obs = Matrix::Zero(obs_dim, spec.envs),
+               .learning_rate = spec.learning_rate,
                .policy = policy::GaussianPolicy(policy, partition),
                .policy_adam = nn::Adam(0),
                .value = {std::move(value_net), Vector::Zero(value_size)},
@@ -227,6 +228,12 @@ void transfer_sections(TrainState& s, const RunSpec& spec, env::VecEnv& envs, in
     t.flag(s.started);
     t.rng(s.rng);
     t.matrix(s.obs, "observations");
+    // Written since the KL-targeted rate exists, and only by runs with it.
+    if (spec.kl_target) {
+      t.seconds(s.learning_rate);
+      POSA_REQUIRE(s.learning_rate >= spec.lr_min && s.learning_rate <= spec.lr_max,
+                   t.what() + ": adapted learning rate out of [lr_min, lr_max]");
+    }
   });
   section("policy", [&](Transfer& t) {
     t.object(s.policy);

@@ -201,6 +201,8 @@ IterationStats Trainer::iterate() {
     lap.to(times.partition);
   }
   if (comm_->size() > 1) synchronize(spec_, state_, buffer_, workers_, stats);
+  // After the ranks' KL is averaged: the same next rate on every rank.
+  adapt_learning_rate(spec_, state_, stats.approx_kl);
   times.communication = comm_->seconds() - comm_start;
   const double seconds = std::chrono::duration<double>(Clock::now() - start).count();
   ++state_.iteration;

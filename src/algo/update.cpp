@@ -206,6 +206,29 @@ struct AdamStep {
 
 }  // namespace
 
+double iteration_learning_rate(const RunSpec& spec, const TrainState& state) {
+  if (spec.kl_target) return state.learning_rate;
+  const double frac =
+      spec.anneal_lr ? 1.0 - static_cast<double>(state.iteration) / spec.num_iterations() : 1.0;
+  return spec.learning_rate * frac;
+}
+
+double kl_adapted_learning_rate(double lr, double kl, double target, double lr_min, double lr_max) {
+  constexpr double kFactor = 1.5;
+  if (kl > 2.0 * target) {
+    lr /= kFactor;
+  } else if (kl < 0.5 * target) {
+    lr *= kFactor;
+  }
+  return std::clamp(lr, lr_min, lr_max);
+}
+
+void adapt_learning_rate(const RunSpec& spec, TrainState& state, double approx_kl) {
+  if (!spec.kl_target) return;
+  state.learning_rate = kl_adapted_learning_rate(state.learning_rate, approx_kl, *spec.kl_target,
+                                                 spec.lr_min, spec.lr_max);
+}
+
 UpdateWorkspace make_update_workspace(const RunSpec& spec, const TrainState& state, int ranks) {
   UpdateWorkspace ws;
   const Index obs_dim = state.policy.obs_dim(), act_dim = state.policy.act_dim();
@@ -236,9 +259,7 @@ UpdateWorkspace make_update_workspace(const RunSpec& spec, const TrainState& sta
 void update_policy_value(const RunSpec& spec, const estimator::EstimatorSpec& estimator,
                          TrainState& state, const RolloutBuffer& buffer, UpdateWorkspace& ws,
                          Workers& workers, IterationStats& stats) {
-  const double frac =
-      spec.anneal_lr ? 1.0 - static_cast<double>(state.iteration) / spec.num_iterations() : 1.0;
-  const double lr = spec.learning_rate * frac;
+  const double lr = iteration_learning_rate(spec, state);
   const bool stein = estimator.baseline == estimator::Baseline::kStein;
   fit_halves(ws, state);
   // The pool's jobs capture one reference each, so that std::function

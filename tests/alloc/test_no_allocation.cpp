@@ -75,6 +75,7 @@ struct Case {
   const char* baseline;
   const char* units = "raw";   // critic_action_units
   bool shrink_blocks = false;  // critic_shrink_blocks
+  bool kl_target = false;      // the KL-targeted learning rate (kl_target 0.01)
 };
 
 // Allocations made by one training iteration once the buffers have their
@@ -87,6 +88,10 @@ long allocations_per_iteration(const Case& run, Shape shape) {
   algo::set_setting(c, "baseline", run.baseline);
   algo::set_setting(c, "critic_action_units", run.units);
   c.critic_shrink_blocks = run.shrink_blocks;
+  if (run.kl_target) {
+    c.kl_target = 0.01;
+    c.anneal_lr = false;
+  }
   c.envs = 2;
   c.threads = 2;
   c.steps_per_iteration = shape.steps_per_env * c.envs;
@@ -138,6 +143,7 @@ INSTANTIATE_TEST_SUITE_P(Presets, NoAllocationTest,
                                            Case{"Quadratic-m12-k3", "asdg", "true", "", "policy"},
                                            Case{"Hopper-v4", "gadb", "", "", "policy"},
                                            Case{"Quadratic-m12-k3", "adfb", "", "", "raw", true},
+                                           Case{"Hopper-v4", "ppo", "", "", "raw", false, true},
                                            Case{"PointMass-n6:collision=1", "asdg", "true", ""}));
 
 // A learned partition: the partition learner's split runs once per

@@ -224,6 +224,24 @@ INSTANTIATE_TEST_SUITE_P(Mpi, RanksStayIdentical,
                            return testing::env_estimator_name(info.param.env, info.param.estimator);
                          });
 
+// The KL-targeted learning rate follows the KL averaged over the ranks,
+// so every rank keeps the same rate (and the same parameters).
+TEST(Mpi, KlTargetedRateIsTheSameOnEveryRank) {
+  algo::RunSpec c = small_config("Hopper-v4", "ppo", 4);
+  c.anneal_lr = false;
+  c.kl_target = 1e-8;  // far below any update's KL: the rate falls by 1.5 each iteration
+  c.lr_min = 1e-5;
+  algo::Trainer t(c, &comm());
+  double expected = c.learning_rate;
+  for (int it = 0; it < 4; ++it) {
+    const algo::IterationStats s = t.iterate();
+    EXPECT_DOUBLE_EQ(s.learning_rate, expected) << "iteration " << it + 1;
+    expected /= 1.5;
+    expect_identical_on_all_ranks({s.learning_rate, s.approx_kl}, "learning rate and KL");
+    expect_identical_on_all_ranks(shared_state(t), "iteration " + std::to_string(it + 1));
+  }
+}
+
 TEST(Mpi, ResumedRunMatchesAnUninterruptedOne) {
   const algo::RunSpec c = small_config("Hopper-v4", "asdg", 5);
   algo::Trainer straight(c, &comm());

@@ -69,6 +69,12 @@ using Strings = std::vector<std::string>;
   X(minibatches, int, 32, "", at_least(1), "minibatches per epoch")                                \
   X(learning_rate, double, 3e-4, "", positive(), "Adam learning rate of the policy and value")     \
   X(anneal_lr, bool, true, "", any(), "anneal the learning rate linearly to 0")                    \
+  X(kl_target, std::optional<double>, std::nullopt, "", positive(),                                \
+    "adapt the learning rate to this approximate KL of an iteration's update: the next "          \
+    "iteration's rate is divided by 1.5 above twice it and multiplied by 1.5 below half of it, "   \
+    "within [lr_min, lr_max]; needs anneal_lr false (unset: off)")                                 \
+  X(lr_min, double, 1e-6, "", positive(), "with kl_target, the lowest learning rate")             \
+  X(lr_max, double, 1e-2, "", positive(), "with kl_target, the highest learning rate")            \
   X(gamma, std::optional<double>, std::nullopt, "", range(0, 1),                                   \
     "discount; default the task's: 0.99, and 0 for the quadratic tasks, where an action "          \
     "affects only its own step's reward")                                                          \

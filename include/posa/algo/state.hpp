@@ -75,6 +75,10 @@ struct TrainState {
   bool started = false;  // the environments have been reset
   Rng rng;               // this rank's actions, minibatches and held-out draws
   Matrix obs;            // the environments' current observations, normalised, obs_dim x envs
+  // With kl_target, the policy's and value's learning rate of the next
+  // iteration, adapted to the KL of the last (learning_rate at first);
+  // unused otherwise.
+  double learning_rate = 0.0;
 
   policy::GaussianPolicy policy;
   nn::Adam policy_adam;

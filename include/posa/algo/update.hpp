@@ -49,6 +49,23 @@ struct UpdateWorkspace {
 
 UpdateWorkspace make_update_workspace(const RunSpec& spec, const TrainState& state, int ranks);
 
+// The learning rate of the policy and value networks in the state's next
+// iteration: learning_rate, annealed linearly to 0 (anneal_lr), or the
+// adapted rate of the state (kl_target).
+double iteration_learning_rate(const RunSpec& spec, const TrainState& state);
+
+// The KL-targeted rule (kl_target; rl_games' adaptive schedule, the
+// constants of Schulman et al. 2017's adaptive KL penalty): `lr` divided
+// by 1.5 when `kl` exceeds twice `target`, multiplied by 1.5 when it is
+// below half of it, else unchanged; then clipped to [lr_min, lr_max]. A
+// NaN kl leaves it unchanged.
+double kl_adapted_learning_rate(double lr, double kl, double target, double lr_min, double lr_max);
+
+// With kl_target, the next iteration's rate from the KL of the one just
+// done (its approx_kl, averaged over the ranks, so that every rank keeps
+// the same rate); nothing otherwise.
+void adapt_learning_rate(const RunSpec& spec, TrainState& state, double approx_kl);
+
 // Sets the loss, KL, clip fraction, gradient-norm, learning-rate and
 // entropy statistics; an Error names a quantity that became non-finite.
 void update_policy_value(const RunSpec& spec, const estimator::EstimatorSpec& estimator,

@@ -1,0 +1,178 @@
+// The KL-targeted learning rate (RunSpec::kl_target): the rule, what it
+// does to a short run, its place in the checkpoint and its settings'
+// errors.
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <vector>
+
+#include "error_matchers.hpp"
+#include "posa/algo/trainer.hpp"
+#include "posa/algo/update.hpp"
+#include "posa/core/error.hpp"
+#include "posa/io/checkpoint.hpp"
+#include "small_spec.hpp"
+
+namespace posa::algo {
+namespace {
+
+using testing::expect_error;
+
+// Values worked by hand: target 0.01, so the rate falls above 0.02 and
+// rises below 0.005; bounds [1e-6, 1e-2].
+TEST(KlLearningRate, RuleLowersRaisesOrKeepsTheRateWithinItsBounds) {
+  const auto rule = [](double lr, double kl) {
+    return kl_adapted_learning_rate(lr, kl, 0.01, 1e-6, 1e-2);
+  };
+  EXPECT_DOUBLE_EQ(rule(3e-4, 0.03), 2e-4);     // 3e-4 / 1.5
+  EXPECT_DOUBLE_EQ(rule(3e-4, 0.0201), 2e-4);   // just above twice the target
+  EXPECT_DOUBLE_EQ(rule(3e-4, 0.004), 4.5e-4);  // 3e-4 * 1.5
+  EXPECT_DOUBLE_EQ(rule(3e-4, 0.0), 4.5e-4);
+  // On the thresholds and in between: unchanged.
+  EXPECT_EQ(rule(3e-4, 0.02), 3e-4);
+  EXPECT_EQ(rule(3e-4, 0.005), 3e-4);
+  EXPECT_EQ(rule(3e-4, 0.01), 3e-4);
+  EXPECT_EQ(rule(3e-4, 0.015), 3e-4);
+  // A KL that is not a number changes nothing.
+  EXPECT_EQ(rule(3e-4, std::nan("")), 3e-4);
+  // Clipped: 1.2e-6 / 1.5 = 8e-7 < 1e-6, 8e-3 * 1.5 = 1.2e-2 > 1e-2.
+  EXPECT_EQ(rule(1.2e-6, 0.05), 1e-6);
+  EXPECT_EQ(rule(8e-3, 0.001), 1e-2);
+  EXPECT_EQ(rule(1e-6, 0.05), 1e-6);
+  EXPECT_EQ(rule(1e-2, 0.001), 1e-2);
+  // Another target: 0.5, thresholds 1 and 0.25.
+  EXPECT_DOUBLE_EQ(kl_adapted_learning_rate(0.09, 1.5, 0.5, 1e-3, 1.0), 0.06);
+  EXPECT_DOUBLE_EQ(kl_adapted_learning_rate(0.09, 0.2, 0.5, 1e-3, 1.0), 0.135);
+  EXPECT_EQ(kl_adapted_learning_rate(0.09, 0.6, 0.5, 1e-3, 1.0), 0.09);
+}
+
+RunSpec kl_config(int iterations, double kl_target) {
+  RunSpec c = testing::small_spec("Hopper-v4", "ppo", iterations);
+  c.threads = 2;
+  c.seed = 7;
+  c.anneal_lr = false;
+  c.learning_rate = 3e-4;
+  c.kl_target = kl_target;
+  return c;
+}
+
+std::vector<IterationStats> run(const RunSpec& c) {
+  Trainer t(c);
+  std::vector<IterationStats> rows;
+  while (!t.done()) rows.push_back(t.iterate());
+  return rows;
+}
+
+// A target far below any update's KL: the rate falls by 1.5 each
+// iteration, 3e-4, 2e-4, 1.333e-4, then the floor 1e-4 (8.9e-5 clipped).
+TEST(KlLearningRate, TinyTargetLowersTheRateToTheFloor) {
+  RunSpec c = kl_config(6, 1e-8);
+  c.lr_min = 1e-4;
+  const auto rows = run(c);
+  const std::vector<double> expected{3e-4, 2e-4, 3e-4 / 2.25, 1e-4, 1e-4, 1e-4};
+  ASSERT_EQ(rows.size(), expected.size());
+  for (size_t i = 0; i < rows.size(); ++i) {
+    EXPECT_DOUBLE_EQ(rows[i].learning_rate, expected[i]) << "iteration " << i + 1;
+    EXPECT_GT(rows[i].approx_kl, 2e-8) << "iteration " << i + 1;
+  }
+}
+
+// A target far above any update's KL: the rate rises by 1.5 each
+// iteration, 3e-4, 4.5e-4, 6.75e-4, then the ceiling 1e-3 (1.0125e-3
+// clipped).
+TEST(KlLearningRate, HugeTargetRaisesTheRateToTheCeiling) {
+  RunSpec c = kl_config(6, 1e3);
+  c.lr_max = 1e-3;
+  const auto rows = run(c);
+  const std::vector<double> expected{3e-4, 4.5e-4, 6.75e-4, 1e-3, 1e-3, 1e-3};
+  ASSERT_EQ(rows.size(), expected.size());
+  for (size_t i = 0; i < rows.size(); ++i) {
+    EXPECT_DOUBLE_EQ(rows[i].learning_rate, expected[i]) << "iteration " << i + 1;
+    EXPECT_LT(rows[i].approx_kl, 500.0) << "iteration " << i + 1;
+  }
+}
+
+// Everything but the timings.
+std::vector<double> signature(const IterationStats& s) {
+  return {static_cast<double>(s.iteration),
+          static_cast<double>(s.total_steps),
+          s.episode_return_mean,
+          static_cast<double>(s.episodes),
+          s.policy_loss,
+          s.value_loss,
+          s.approx_kl,
+          s.clip_frac,
+          s.entropy,
+          s.explained_variance,
+          s.learning_rate,
+          s.grad_norm};
+}
+
+void expect_same(const std::vector<double>& a, const std::vector<double>& b) {
+  ASSERT_EQ(a.size(), b.size());
+  for (size_t i = 0; i < a.size(); ++i) {
+    if (std::isnan(a[i])) {
+      EXPECT_TRUE(std::isnan(b[i])) << "entry " << i;
+    } else {
+      EXPECT_EQ(a[i], b[i]) << "entry " << i;
+    }
+  }
+}
+
+// The adapted rate is part of the run's state: a run interrupted after 3
+// iterations (its rate lowered 3 times) resumes bit-identically.
+TEST(KlLearningRate, ResumedRunMatchesAnUninterruptedOne) {
+  RunSpec c = kl_config(6, 1e-8);
+  c.lr_min = 1e-5;  // above every rate of the run: 3e-4 / 1.5^5 = 4e-5
+  Trainer straight(c);
+  std::vector<std::vector<double>> rows;
+  while (!straight.done()) rows.push_back(signature(straight.iterate()));
+  EXPECT_DOUBLE_EQ(rows[5][10], 3e-4 / std::pow(1.5, 5));
+
+  Trainer first(c);
+  for (int i = 0; i < 3; ++i) first.iterate();
+  const auto bytes = first.checkpoint().encode();
+  auto resumed = Trainer::from_checkpoint(io::Checkpoint::decode(bytes, "test checkpoint"));
+  EXPECT_EQ(resumed->iteration(), 3);
+  for (int i = 3; i < 6; ++i)
+    expect_same(signature(resumed->iterate()), rows[static_cast<size_t>(i)]);
+  EXPECT_TRUE(resumed->policy().params() == straight.policy().params());
+  EXPECT_TRUE(resumed->done());
+}
+
+// Without kl_target the checkpoint holds no rate, so its progress section
+// is as before the option existed; with it, one double more.
+TEST(KlLearningRate, OnlyRunsWithATargetCheckpointTheRate) {
+  RunSpec with = kl_config(1, 0.01);
+  RunSpec without = with;
+  without.kl_target.reset();
+  Trainer a(with), b(without);
+  EXPECT_EQ(a.checkpoint().get("progress").size(), b.checkpoint().get("progress").size() + 8);
+}
+
+TEST(KlLearningRate, SettingsErrorsNameTheSettings) {
+  RunSpec spec;
+  expect_error([&] { set_setting(spec, "kl_target", "0"); }, {"kl_target must be positive, got 0"});
+  expect_error([&] { set_setting(spec, "lr_min", "-1"); }, {"lr_min must be positive"});
+  set_setting(spec, "kl_target", "0.01");
+  expect_error([&] { spec.validate(); }, {"kl_target", "anneal_lr", "set anneal_lr false"});
+  spec.anneal_lr = false;
+  spec.validate();
+  spec.learning_rate = 0.02;
+  expect_error([&] { spec.validate(); },
+               {"with kl_target, learning_rate (0.02) must lie in [lr_min, lr_max] = [1e-06, "
+                "0.01]"});
+  spec.learning_rate = 3e-4;
+  spec.lr_min = 0.1;
+  expect_error([&] { spec.validate(); }, {"lr_min (0.1) must be at most lr_max (0.01)"});
+  // Without kl_target the bounds do not constrain learning_rate.
+  spec = RunSpec{};
+  spec.learning_rate = 0.5;
+  spec.validate();
+  set_setting(spec, "kl_target", "");  // unset again: off
+  EXPECT_FALSE(spec.kl_target.has_value());
+}
+
+}  // namespace
+}  // namespace posa::algo
