@@ -76,6 +76,7 @@ struct Case {
   const char* units = "raw";   // critic_action_units
   bool shrink_blocks = false;  // critic_shrink_blocks
   bool time_input = false;
+  bool kl_target = false;  // the KL-targeted learning rate (kl_target 0.01)
 };
 
 // Allocations made by one training iteration once the buffers have their
@@ -89,6 +90,10 @@ long allocations_per_iteration(const Case& run, Shape shape) {
   algo::set_setting(c, "critic_action_units", run.units);
   c.critic_shrink_blocks = run.shrink_blocks;
   c.time_input = run.time_input;
+  if (run.kl_target) {
+    c.kl_target = 0.01;
+    c.anneal_lr = false;
+  }
   c.envs = 2;
   c.threads = 2;
   c.steps_per_iteration = shape.steps_per_env * c.envs;
@@ -131,20 +136,22 @@ TEST_P(NoAllocationTest, SteadyStateIterationDoesNotAllocateInItsLoops) {
   EXPECT_EQ(allocations_per_iteration(run, {.epochs = 6, .critic_epochs = 6}), base);
 }
 
-INSTANTIATE_TEST_SUITE_P(Presets, NoAllocationTest,
-                         ::testing::Values(Case{"Hopper-v4", "ppo", "", ""},
-                                           Case{"Hopper-v4", "gadb", "", ""},
-                                           Case{"Quadratic-m12-k3", "adfb", "", ""},
-                                           Case{"Quadratic-m12-k3", "asdg", "true", ""},
-                                           Case{"Quadratic-m12-k3", "asdg", "true", "stein"},
-                                           Case{"Quadratic-m12-k3", "asdg", "true", "", "policy"},
-                                           Case{"Hopper-v4", "gadb", "", "", "policy"},
-                                           Case{"Quadratic-m12-k3", "adfb", "", "", "raw", true},
-                                           Case{"PointMass-n6:collision=1", "asdg", "true", ""},
-                                           // The time input, with truncations in the rollout.
-                                           Case{"Quadratic-m12-k3:horizon=50", "asdg", "true", "",
-                                                "policy", false, true},
-                                           Case{"Hopper-v4", "gadb", "", "", "raw", false, true}));
+INSTANTIATE_TEST_SUITE_P(
+    Presets, NoAllocationTest,
+    ::testing::Values(Case{"Hopper-v4", "ppo", "", ""}, Case{"Hopper-v4", "gadb", "", ""},
+                      Case{"Quadratic-m12-k3", "adfb", "", ""},
+                      Case{"Quadratic-m12-k3", "asdg", "true", ""},
+                      Case{"Quadratic-m12-k3", "asdg", "true", "stein"},
+                      Case{"Quadratic-m12-k3", "asdg", "true", "", "policy"},
+                      Case{"Hopper-v4", "gadb", "", "", "policy"},
+                      Case{"Quadratic-m12-k3", "adfb", "", "", "raw", true},
+                      Case{"PointMass-n6:collision=1", "asdg", "true", ""},
+                      // The time input, with truncations in the rollout.
+                      Case{"Quadratic-m12-k3:horizon=50", "asdg", "true", "", "policy", false,
+                           true},
+                      Case{"Hopper-v4", "gadb", "", "", "raw", false, true},
+
+                      Case{"Hopper-v4", "ppo", "", "", "raw", false, false, true}));
 
 // A learned partition: the partition learner's split runs once per
 // iteration and builds its partition on the heap; nothing in the step or
