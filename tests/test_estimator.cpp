@@ -296,6 +296,14 @@ INSTANTIATE_TEST_SUITE_P(Estimators, Unbiasedness,
 // policy's standard deviations differ from 1 (a fresh policy's are 1,
 // where z = a - mu and a missing 1 / sigma would not show) and from each
 // other: exp of -1.2 .. -0.45.
+// Under the sanitizers half the repeats: the slowest test there (66 s
+// with 600), and the 4-standard-error check is calibrated at any count.
+#ifdef POSA_TESTS_SANITIZED
+constexpr int kPolicyUnitsRepeats = 300;
+#else
+constexpr int kPolicyUnitsRepeats = 600;
+#endif
+
 TEST(Unbiasedness, CriticsInPolicyUnitsKeepEveryPresetUnbiased) {
   const Index m = 12;
   policy::GaussianPolicyConfig pc;
@@ -308,7 +316,7 @@ TEST(Unbiasedness, CriticsInPolicyUnitsKeepEveryPresetUnbiased) {
     pol.cov_params()(i, i) = static_cast<Scalar>(-1.2 + 0.15 * static_cast<double>(i % 6));
   for (const CriticKind kind : {CriticKind::kFitted, CriticKind::kWrong}) {
     const VarianceReport r =
-        measure("Quadratic-m12-k3", kind, 600, false, ActionUnits::kPolicy, &pol);
+        measure("Quadratic-m12-k3", kind, kPolicyUnitsRepeats, false, ActionUnits::kPolicy, &pol);
     EXPECT_EQ(r.critic, std::string(critic_kind_name(kind)) + ", policy units");
     for (const auto& e : r.estimators) {
       EXPECT_LT(e.bias_rel, 4.0 * e.bias_se) << e.name << " (" << r.critic << ")";
