@@ -12,10 +12,14 @@
 #include "posa/algo/update.hpp"
 #include "posa/core/error.hpp"
 #include "posa/io/checkpoint.hpp"
+#include "run_signature.hpp"
 #include "small_spec.hpp"
 
 namespace posa::algo {
 namespace {
+
+using testing::expect_same;
+using testing::signature;
 
 using testing::expect_error;
 
@@ -90,33 +94,6 @@ TEST(KlLearningRate, HugeTargetRaisesTheRateToTheCeiling) {
   for (size_t i = 0; i < rows.size(); ++i) {
     EXPECT_DOUBLE_EQ(rows[i].learning_rate, expected[i]) << "iteration " << i + 1;
     EXPECT_LT(rows[i].approx_kl, 500.0) << "iteration " << i + 1;
-  }
-}
-
-// Everything but the timings.
-std::vector<double> signature(const IterationStats& s) {
-  return {static_cast<double>(s.iteration),
-          static_cast<double>(s.total_steps),
-          s.episode_return_mean,
-          static_cast<double>(s.episodes),
-          s.policy_loss,
-          s.value_loss,
-          s.approx_kl,
-          s.clip_frac,
-          s.entropy,
-          s.explained_variance,
-          s.learning_rate,
-          s.grad_norm};
-}
-
-void expect_same(const std::vector<double>& a, const std::vector<double>& b) {
-  ASSERT_EQ(a.size(), b.size());
-  for (size_t i = 0; i < a.size(); ++i) {
-    if (std::isnan(a[i])) {
-      EXPECT_TRUE(std::isnan(b[i])) << "entry " << i;
-    } else {
-      EXPECT_EQ(a[i], b[i]) << "entry " << i;
-    }
   }
 }
 

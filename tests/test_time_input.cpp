@@ -21,10 +21,14 @@
 #include "posa/core/error.hpp"
 #include "posa/io/bytes.hpp"
 #include "posa/io/checkpoint.hpp"
+#include "run_signature.hpp"
 #include "small_spec.hpp"
 
 namespace posa::algo {
 namespace {
+
+using testing::expect_same;
+using testing::signature;
 
 // The quadratic task never terminates, so its episodes end at the limit
 // only: at step t of a rollout from a reset, env e has t mod 5 steps behind it.
@@ -145,25 +149,6 @@ RunSpec run_spec(const std::string& env, const std::string& estimator, int itera
   return c;
 }
 
-std::vector<double> signature(const IterationStats& s) {
-  return {s.episode_return_mean, static_cast<double>(s.episodes),
-          s.policy_loss,         s.value_loss,
-          s.approx_kl,           s.explained_variance,
-          s.critic_loss,         s.critic_explained_variance,
-          s.grad_norm,           static_cast<double>(s.subspaces)};
-}
-
-void expect_same(const std::vector<double>& a, const std::vector<double>& b, int iteration) {
-  ASSERT_EQ(a.size(), b.size());
-  for (size_t i = 0; i < a.size(); ++i) {
-    if (std::isnan(a[i])) {
-      EXPECT_TRUE(std::isnan(b[i])) << "iteration " << iteration << " entry " << i;
-    } else {
-      EXPECT_EQ(a[i], b[i]) << "iteration " << iteration << " entry " << i;
-    }
-  }
-}
-
 struct Case {
   const char* env;
   const char* estimator;
@@ -183,7 +168,8 @@ TEST_P(TimeInputRun, IsReproducibleAndResumesToTheUninterruptedRun) {
   one_thread.threads = 1;
   Trainer again(one_thread);
   for (int i = 0; i < 6; ++i)
-    expect_same(signature(again.iterate()), rows[static_cast<size_t>(i)], i);
+    expect_same(signature(again.iterate()), rows[static_cast<size_t>(i)],
+                "iteration " + std::to_string(i));
   EXPECT_TRUE(again.value_params() == straight.value_params());
 
   Trainer first(c);
@@ -192,7 +178,8 @@ TEST_P(TimeInputRun, IsReproducibleAndResumesToTheUninterruptedRun) {
   auto resumed = Trainer::from_checkpoint(io::Checkpoint::decode(bytes, "test checkpoint"));
   EXPECT_TRUE(resumed->spec().time_input);
   for (int i = 3; i < 6; ++i)
-    expect_same(signature(resumed->iterate()), rows[static_cast<size_t>(i)], i);
+    expect_same(signature(resumed->iterate()), rows[static_cast<size_t>(i)],
+                "iteration " + std::to_string(i));
   EXPECT_TRUE(resumed->policy().params() == straight.policy().params());
   EXPECT_TRUE(resumed->value_params() == straight.value_params());
   EXPECT_TRUE(resumed->critic_params() == straight.critic_params());

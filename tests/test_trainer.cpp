@@ -13,43 +13,20 @@
 #include "posa/env/quadratic.hpp"
 #include "posa/estimator/surrogate.hpp"
 #include "posa/io/checkpoint.hpp"
+#include "run_signature.hpp"
 #include "small_spec.hpp"
 
 namespace posa::algo {
 namespace {
+
+using testing::expect_same;
+using testing::signature;
 
 RunSpec small_config(const std::string& env, int iterations) {
   RunSpec c = testing::small_spec(env, "ppo", iterations);
   c.threads = 2;
   c.seed = 7;
   return c;
-}
-
-// Everything but the timings.
-std::vector<double> signature(const IterationStats& s) {
-  return {static_cast<double>(s.iteration),
-          static_cast<double>(s.total_steps),
-          s.episode_return_mean,
-          static_cast<double>(s.episodes),
-          s.policy_loss,
-          s.value_loss,
-          s.approx_kl,
-          s.clip_frac,
-          s.entropy,
-          s.explained_variance,
-          s.learning_rate,
-          s.grad_norm};
-}
-
-void expect_same(const std::vector<double>& a, const std::vector<double>& b) {
-  ASSERT_EQ(a.size(), b.size());
-  for (size_t i = 0; i < a.size(); ++i) {
-    if (std::isnan(a[i])) {
-      EXPECT_TRUE(std::isnan(b[i])) << "entry " << i;
-    } else {
-      EXPECT_EQ(a[i], b[i]) << "entry " << i;
-    }
-  }
 }
 
 struct ResumeCase {
