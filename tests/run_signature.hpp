@@ -6,10 +6,12 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <memory>
 #include <string>
 #include <vector>
 
 #include "posa/algo/trainer.hpp"
+#include "posa/io/checkpoint.hpp"
 
 namespace posa::testing {
 
@@ -42,6 +44,29 @@ inline void expect_same(const std::vector<double>& a, const std::vector<double>&
       EXPECT_EQ(a[i], b[i]) << where << " entry " << i;
     }
   }
+}
+
+// Every iteration's signature of a run to its end.
+inline std::vector<std::vector<double>> run_to_end(algo::Trainer& t) {
+  std::vector<std::vector<double>> rows;
+  while (!t.done()) rows.push_back(signature(t.iterate()));
+  return rows;
+}
+
+// A run of `spec` interrupted after `iterations` iterations and resumed
+// through the checkpoint's file encoding, as a real resume is.
+inline std::unique_ptr<algo::Trainer> resumed_after(const algo::RunSpec& spec, int iterations) {
+  algo::Trainer first(spec);
+  for (int i = 0; i < iterations; ++i) first.iterate();
+  const auto bytes = first.checkpoint().encode();
+  return algo::Trainer::from_checkpoint(io::Checkpoint::decode(bytes, "test checkpoint"));
+}
+
+// The next iterations of `t` against rows[from..]: the same run.
+inline void expect_continues(algo::Trainer& t, const std::vector<std::vector<double>>& rows,
+                             size_t from) {
+  for (size_t i = from; i < rows.size(); ++i)
+    expect_same(signature(t.iterate()), rows[i], "iteration " + std::to_string(i));
 }
 
 }  // namespace posa::testing

@@ -18,8 +18,9 @@
 namespace posa::algo {
 namespace {
 
-using testing::expect_same;
-using testing::signature;
+using testing::expect_continues;
+using testing::resumed_after;
+using testing::run_to_end;
 
 using testing::expect_error;
 
@@ -103,17 +104,12 @@ TEST(KlLearningRate, ResumedRunMatchesAnUninterruptedOne) {
   RunSpec c = kl_config(6, 1e-8);
   c.lr_min = 1e-5;  // above every rate of the run: 3e-4 / 1.5^5 = 4e-5
   Trainer straight(c);
-  std::vector<std::vector<double>> rows;
-  while (!straight.done()) rows.push_back(signature(straight.iterate()));
-  EXPECT_DOUBLE_EQ(rows[5][10], 3e-4 / std::pow(1.5, 5));
+  const auto rows = run_to_end(straight);
+  EXPECT_DOUBLE_EQ(rows[5][10], 3e-4 / std::pow(1.5, 5));  // entry 10: the rate
 
-  Trainer first(c);
-  for (int i = 0; i < 3; ++i) first.iterate();
-  const auto bytes = first.checkpoint().encode();
-  auto resumed = Trainer::from_checkpoint(io::Checkpoint::decode(bytes, "test checkpoint"));
+  auto resumed = resumed_after(c, 3);
   EXPECT_EQ(resumed->iteration(), 3);
-  for (int i = 3; i < 6; ++i)
-    expect_same(signature(resumed->iterate()), rows[static_cast<size_t>(i)]);
+  expect_continues(*resumed, rows, 3);
   EXPECT_TRUE(resumed->policy().params() == straight.policy().params());
   EXPECT_TRUE(resumed->done());
 }

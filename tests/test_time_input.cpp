@@ -27,8 +27,9 @@
 namespace posa::algo {
 namespace {
 
-using testing::expect_same;
-using testing::signature;
+using testing::expect_continues;
+using testing::resumed_after;
+using testing::run_to_end;
 
 // The quadratic task never terminates, so its episodes end at the limit
 // only: at step t of a rollout from a reset, env e has t mod 5 steps behind it.
@@ -161,25 +162,17 @@ TEST_P(TimeInputRun, IsReproducibleAndResumesToTheUninterruptedRun) {
   RunSpec c = run_spec(GetParam().env, GetParam().estimator, 6);
   set_setting(c, "critic_action_units", GetParam().units);
   Trainer straight(c);
-  std::vector<std::vector<double>> rows;
-  while (!straight.done()) rows.push_back(signature(straight.iterate()));
+  const auto rows = run_to_end(straight);
 
   RunSpec one_thread = c;
   one_thread.threads = 1;
   Trainer again(one_thread);
-  for (int i = 0; i < 6; ++i)
-    expect_same(signature(again.iterate()), rows[static_cast<size_t>(i)],
-                "iteration " + std::to_string(i));
+  expect_continues(again, rows, 0);
   EXPECT_TRUE(again.value_params() == straight.value_params());
 
-  Trainer first(c);
-  for (int i = 0; i < 3; ++i) first.iterate();
-  const auto bytes = first.checkpoint().encode();
-  auto resumed = Trainer::from_checkpoint(io::Checkpoint::decode(bytes, "test checkpoint"));
+  auto resumed = resumed_after(c, 3);
   EXPECT_TRUE(resumed->spec().time_input);
-  for (int i = 3; i < 6; ++i)
-    expect_same(signature(resumed->iterate()), rows[static_cast<size_t>(i)],
-                "iteration " + std::to_string(i));
+  expect_continues(*resumed, rows, 3);
   EXPECT_TRUE(resumed->policy().params() == straight.policy().params());
   EXPECT_TRUE(resumed->value_params() == straight.value_params());
   EXPECT_TRUE(resumed->critic_params() == straight.critic_params());

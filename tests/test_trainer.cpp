@@ -19,7 +19,10 @@
 namespace posa::algo {
 namespace {
 
+using testing::expect_continues;
 using testing::expect_same;
+using testing::resumed_after;
+using testing::run_to_end;
 using testing::signature;
 
 RunSpec small_config(const std::string& env, int iterations) {
@@ -47,17 +50,11 @@ TEST_P(ResumeTest, ResumedRunMatchesAnUninterruptedOne) {
   c.partition_warmup = 1;
   c.partition_patience = 1;
   Trainer straight(c);
-  std::vector<std::vector<double>> rows;
-  while (!straight.done()) rows.push_back(signature(straight.iterate()));
+  const auto rows = run_to_end(straight);
 
-  Trainer first(c);
-  for (int i = 0; i < 3; ++i) first.iterate();
-  // Through the file encoding, as a real resume does.
-  const auto bytes = first.checkpoint().encode();
-  auto resumed = Trainer::from_checkpoint(io::Checkpoint::decode(bytes, "test checkpoint"));
+  auto resumed = resumed_after(c, 3);
   EXPECT_EQ(resumed->iteration(), 3);
-  for (int i = 3; i < 6; ++i)
-    expect_same(signature(resumed->iterate()), rows[static_cast<size_t>(i)]);
+  expect_continues(*resumed, rows, 3);
   EXPECT_TRUE(resumed->policy().params() == straight.policy().params());
   EXPECT_EQ(resumed->policy().partition(), straight.policy().partition());
   EXPECT_TRUE(resumed->done());
