@@ -57,9 +57,11 @@ TEST(Plugin, ErrorsNameTheFileAndTheFault) {
   const std::string no_entry = load_error(plugin("no_entry"));
   EXPECT_NE(no_entry.find("has no function posa_env_plugin"), std::string::npos) << no_entry;
   const std::string abi = load_error(plugin("wrong_abi"));
-  EXPECT_NE(abi.find("was built for plugin ABI " + std::to_string(env::kEnvPluginAbi + 1)),
-            std::string::npos)
-      << abi;
+  // Built in two steps: GCC 12 warns falsely (-Warray-bounds) on the
+  // literal + to_string concatenation once inlined.
+  std::string wrong_abi = "was built for plugin ABI ";
+  wrong_abi += std::to_string(env::kEnvPluginAbi + 1);
+  EXPECT_NE(abi.find(wrong_abi), std::string::npos) << abi;
   EXPECT_NE(abi.find("rebuild it"), std::string::npos) << abi;
   const std::string twice = load_error(plugin("duplicate_id"));
   EXPECT_NE(twice.find("'Hopper-v4' is already registered"), std::string::npos) << twice;
