@@ -265,5 +265,36 @@ TEST(CliBench, JsonHasTheDocumentedKeys) {
   EXPECT_NE(run_cli("bench --env Nope-v0").exit_code, 0);
 }
 
+// The FLOP counts against a hand count: Quadratic-m4-k2 observes its 4
+// state values and acts in 4 dims; two hidden layers of 8. Per layer
+// n_in x n_out multiply-adds: 32, 64, 32 (policy) and 32, 64, 8 (value);
+// forward 2 x, weight gradients 2 x, hidden-input gradients 2 x all but
+// the first layer.
+TEST(CliBench, UpdateGridReportsFlopRatesBesideAPeak) {
+  const auto r = run_cli(
+      "bench --update --json --env Quadratic-m4-k2 --widths 8 --minibatches 2048 --threads 1");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const auto j = nlohmann::json::parse(r.output);
+  EXPECT_EQ(j["env"], "Quadratic-m4-k2");
+  EXPECT_GT(j["gemm_peak_gflops"]["1"].get<double>(), 0.0);
+  ASSERT_EQ(j["update"].size(), 1u);
+  const auto& row = j["update"][0];
+  EXPECT_EQ(row["width"], 8);
+  EXPECT_EQ(row["minibatch"], 2048);
+  EXPECT_EQ(row["threads"], 1);
+  EXPECT_DOUBLE_EQ(row["flops_per_sample"]["policy"].get<double>(),
+                   4.0 * (32 + 64 + 32) + 2.0 * (64 + 32));
+  EXPECT_DOUBLE_EQ(row["flops_per_sample"]["value"].get<double>(),
+                   4.0 * (32 + 64 + 8) + 2.0 * (64 + 8));
+  for (const char* key : {"update_ms_per_epoch", "update_gflops", "update_share_of_peak",
+                          "policy_gflops_per_thread", "value_gflops_per_thread"})
+    EXPECT_GT(row[key].get<double>(), 0.0) << key;
+
+  const auto bad = run_cli("bench --update --env Quadratic-m4-k2 --minibatches 100");
+  EXPECT_NE(bad.exit_code, 0);
+  EXPECT_NE(bad.output.find("minibatch 100 does not divide the 4096 steps"), std::string::npos)
+      << bad.output;
+}
+
 }  // namespace
 }  // namespace posa

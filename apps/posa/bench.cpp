@@ -1,5 +1,6 @@
 // `posa bench [--json] [--env ID]`: throughput of the physics and of the
-// batched environments, beside the physical limit (the raw simulator).
+// batched environments, beside the physical limit (the raw simulator);
+// with --update, the update's FLOP rates instead (bench_update.hpp).
 
 #include <algorithm>
 #include <chrono>
@@ -9,6 +10,7 @@
 #include <nlohmann/json.hpp>
 #include <thread>
 
+#include "bench_update.hpp"
 #include "commands.hpp"
 #include "posa/algo/trainer.hpp"
 #include "posa/env/mujoco/locomotion.hpp"
@@ -28,6 +30,8 @@ struct BenchOptions {
   double seconds = 1.0;
   int num_envs = 16;
   int train_iterations = 5;
+  bool update = false;
+  UpdateBenchOptions update_grid;
 };
 
 double elapsed(Clock::time_point since) {
@@ -230,6 +234,13 @@ TaskFigures measure_task(const std::string& id, const BenchOptions& opt) {
 
 int run_bench(const BenchOptions& opt) {
   env::load_env_plugins(opt.plugins);
+  if (opt.update) {
+    UpdateBenchOptions u = opt.update_grid;
+    u.json = opt.json;
+    if (!opt.envs.empty()) u.env = opt.envs.front();
+    env::make_env(u.env);  // reject a bad id before measuring anything
+    return run_update_bench(u);
+  }
   std::vector<std::string> ids = opt.envs;
   if (ids.empty())
     ids = {"Hopper-v4", "Walker2d-v4", "HalfCheetah-v4",
@@ -320,6 +331,17 @@ void register_bench(CLI::App& app) {
   sub->add_option("--train-iterations", opt->train_iterations,
                   "Timed training iterations per task (0: skip the end-to-end figure)")
       ->check(CLI::Range(0, 1000));
+  sub->add_flag("--update", opt->update,
+                "Instead: the update's FLOP rates for 64 and 256 wide networks and minibatches "
+                "of 64 to 4096, beside a measured matrix-product peak (on the first --env, "
+                "default Hopper-v4)");
+  sub->add_option("--widths", opt->update_grid.widths, "With --update: the hidden widths")
+      ->check(CLI::Range(1, 8192));
+  sub->add_option("--minibatches", opt->update_grid.minibatches,
+                  "With --update: the minibatch sizes (each divides 4096)")
+      ->check(CLI::Range(1, 4096));
+  sub->add_option("--threads", opt->update_grid.threads, "With --update: the thread counts")
+      ->check(CLI::Range(1, 256));
   add_command(sub, [opt] { return run_bench(*opt); });
 }
 
