@@ -265,6 +265,45 @@ TEST(CliBench, JsonHasTheDocumentedKeys) {
   EXPECT_NE(run_cli("bench --env Nope-v0").exit_code, 0);
 }
 
+// Every settings file of configs/ is read and accepted by train (the
+// command line's flags override the file: a tiny run of its settings).
+TEST(CliTrain, EveryShippedConfigIsAccepted) {
+  const fs::path configs = fs::path(POSA_TEST_DATA_DIR) / ".." / ".." / "configs";
+  int files = 0;
+  for (const auto& entry : fs::directory_iterator(configs)) {
+    if (entry.path().extension() != ".toml") continue;
+    ++files;
+    const fs::path d = fresh_dir("config-" + entry.path().stem().string());
+    const auto r = run_cli("train --env Ant-v4 --config " + entry.path().string() +
+                           " --steps 256 --envs 2 --steps-per-iteration 128 --policy-hidden 8,8 "
+                           "--value-hidden 8,8 --quiet --out " +
+                           d.string());
+    EXPECT_EQ(r.exit_code, 0) << entry.path() << ": " << r.output;
+  }
+  EXPECT_GE(files, 1);
+}
+
+// The end-to-end runs with a settings file's settings on one thread: the
+// ratio is then against one thread's raw rate; a bad key names its line.
+TEST(CliBench, TrainingRunsTakeASettingsFileAndAThreadCount) {
+  const fs::path d = fresh_dir("bench-config");
+  fs::create_directories(d);
+  std::ofstream(d / "small.toml") << "steps_per_iteration = 512\nepochs = 2\n";
+  const auto r = run_cli(
+      "bench --json --env Hopper-v4 --seconds 0.05 --envs 2 "
+      "--train-iterations 1 --train-threads 1 --train-config " +
+      (d / "small.toml").string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const auto t = nlohmann::json::parse(r.output)["tasks"][0];
+  EXPECT_GT(t["train_ppo_over_raw_1t"].get<double>(), 0.0);
+  EXPECT_FALSE(t.contains("train_ppo_over_raw_2t"));
+
+  std::ofstream(d / "bad.toml") << "epochs = 2\nno_such_setting = 1\n";
+  const auto bad = run_cli("bench --env Hopper-v4 --train-config " + (d / "bad.toml").string());
+  EXPECT_NE(bad.exit_code, 0);
+  EXPECT_NE(bad.output.find("bad.toml:2"), std::string::npos) << bad.output;
+}
+
 // The FLOP counts against a hand count: Quadratic-m4-k2 observes its 4
 // state values and acts in 4 dims; two hidden layers of 8. Per layer
 // n_in x n_out multiply-adds: 32, 64, 32 (policy) and 32, 64, 8 (value);

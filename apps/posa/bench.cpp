@@ -30,6 +30,8 @@ struct BenchOptions {
   double seconds = 1.0;
   int num_envs = 16;
   int train_iterations = 5;
+  std::string train_config;  // settings of the end-to-end runs (default: posa's)
+  int train_threads = 2;
   bool update = false;
   UpdateBenchOptions update_grid;
 };
@@ -128,16 +130,18 @@ class VecEnvStepper {
   size_t next_ = 0;
 };
 
-// End-to-end training with the default settings (2 threads): rollouts,
+// End-to-end training (default: posa's settings, 2 threads): rollouts,
 // advantages, baselines and the full update (and for asdg the critic fit
 // and the partition step). The first iteration is a warm-up.
 class TrainingRun {
  public:
-  TrainingRun(const std::string& id, const std::string& estimator, int iterations) {
+  TrainingRun(const std::string& id, const std::string& estimator, const BenchOptions& opt) {
+    const int iterations = opt.train_iterations;
     algo::RunSpec c;
+    if (!opt.train_config.empty()) apply_settings_file(c, opt.train_config);
     c.env = id;
     c.estimator = estimator::parse_preset(estimator);
-    c.threads = 2;
+    c.threads = opt.train_threads;
     c.steps = static_cast<long>(c.steps_per_iteration) * (iterations + 1);
     batch_ = c.batch_size();
     trainer_ = std::make_unique<algo::Trainer>(c);
@@ -212,14 +216,14 @@ TaskFigures measure_task(const std::string& id, const BenchOptions& opt) {
   f.v2_over_raw2 = median(ratios);
   f.raw2_concurrent = median(concurrent);
   if (opt.train_iterations > 0) {
-    TrainingRun ppo(id, "ppo", opt.train_iterations);
-    TrainingRun asdg(id, "asdg", opt.train_iterations);
+    TrainingRun ppo(id, "ppo", opt);
+    TrainingRun asdg(id, "asdg", opt);
     std::vector<double> ppos, asdgs, ppo_ratios, asdg_ratios;
     for (int i = 0; i < opt.train_iterations; ++i) {
       const double raw1 = raw.available() ? raw.measure(kWindowSeconds) : 0.0;
       ppos.push_back(ppo.iterate());
       asdgs.push_back(asdg.iterate());
-      if (raw.available()) ppo_ratios.push_back(ppos.back() / (2.0 * raw1));
+      if (raw.available()) ppo_ratios.push_back(ppos.back() / (opt.train_threads * raw1));
       asdg_ratios.push_back(asdgs.back() / ppos.back());
     }
     f.ppo = median(ppos);
@@ -270,7 +274,12 @@ int run_bench(const BenchOptions& opt) {
       row["raw_sps_2t"] = 2.0 * f.raw1;
       row["raw_sps_2t_concurrent"] = f.raw2_concurrent;
       row["vecenv_2t_over_raw_2t"] = f.v2_over_raw2;
-      if (trained) row["train_ppo_over_raw_2t"] = f.ppo_over_raw2;
+      // Against the raw rate of as many threads as the training ran.
+      if (trained) {
+        std::string key = "train_ppo_over_raw_";  // (two steps: a GCC 12 false warning)
+        key += std::to_string(opt.train_threads);
+        row[key + "t"] = f.ppo_over_raw2;
+      }
     }
     tasks.push_back(row);
     if (!opt.json) {
@@ -293,11 +302,14 @@ int run_bench(const BenchOptions& opt) {
         "environment steps per second, medians over rounds of %.1f s windows interleaved with the "
         "raw physics (ratios are medians of per-round ratios); raw = mj_step alone / frame skip "
         "(raw_2t = 2 x raw_1t; raw_2t_run = two threads running it at once); VecEnv with %d "
-        "environments; train = end-to-end ppo / asdg with "
-        "the default settings, 2 threads; phases: medians in ms per iteration, update is "
+        "environments; ppo/raw against raw_1t x the training's threads; train = end-to-end ppo / "
+        "asdg with "
+        "%s, %d thread%s; phases: medians in ms per iteration, update is "
         "wall-clock, "
         "policy_thr and value_thr are thread time summed over the update's two threads\n",
-        kWindowSeconds, opt.num_envs);
+        kWindowSeconds, opt.num_envs,
+        opt.train_config.empty() ? "the default settings" : opt.train_config.c_str(),
+        opt.train_threads, opt.train_threads == 1 ? "" : "s");
     if (!phase_rows.empty()) {
       std::printf("\n%-18s %-6s %10s %10s %10s %10s %10s %10s %10s %10s\n", "phases (ms/iter)",
                   "preset", "inference", "env_step", "advantages", "update", "policy_thr",
@@ -331,6 +343,11 @@ void register_bench(CLI::App& app) {
   sub->add_option("--train-iterations", opt->train_iterations,
                   "Timed training iterations per task (0: skip the end-to-end figure)")
       ->check(CLI::Range(0, 1000));
+  sub->add_option("--train-config", opt->train_config,
+                  "Settings file of the end-to-end runs (key = value lines, as train --config)")
+      ->check(CLI::ExistingFile);
+  sub->add_option("--train-threads", opt->train_threads, "Threads of the end-to-end runs")
+      ->check(CLI::Range(1, 256));
   sub->add_flag("--update", opt->update,
                 "Instead: the update's FLOP rates for 64 and 256 wide networks and minibatches "
                 "of 64 to 4096, beside a measured matrix-product peak (on the first --env, "

@@ -65,6 +65,16 @@ std::vector<FileSetting> read_settings_file(const std::string& path) {
   return out;
 }
 
+void apply_settings_file(algo::RunSpec& spec, const std::string& path) {
+  for (const auto& f : read_settings_file(path)) {
+    try {
+      algo::set_setting(spec, f.key, f.value);
+    } catch (const Error& e) {
+      throw Error(f.where + ": " + e.what());
+    }
+  }
+}
+
 std::vector<std::string> expand_config_file(int argc, char** argv) {
   std::vector<std::string> args(argv + 1, argv + argc);
   std::vector<std::string> settings;

@@ -7,6 +7,8 @@
 #include <string>
 #include <vector>
 
+#include "posa/algo/spec.hpp"
+
 namespace posa::cli {
 
 using Runner = std::function<int()>;
@@ -29,6 +31,10 @@ struct FileSetting {
   std::string key, value, where;  // where: "FILE:LINE"
 };
 std::vector<FileSetting> read_settings_file(const std::string& path);
+
+// Sets every setting of such a file in `spec`; an error names the file and
+// line.
+void apply_settings_file(algo::RunSpec& spec, const std::string& path);
 
 void register_demo(CLI::App& app);
 void register_envs(CLI::App& app);

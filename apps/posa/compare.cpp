@@ -140,14 +140,7 @@ struct Pair {
 // the task resolve what it leaves unset).
 algo::RunSpec intended_spec(const Pair& p, const CompareOptions& opt) {
   algo::RunSpec spec;
-  if (!opt.train_config.empty())
-    for (const auto& f : read_settings_file(opt.train_config)) {
-      try {
-        algo::set_setting(spec, f.key, f.value);
-      } catch (const Error& e) {
-        throw Error(f.where + ": " + e.what());
-      }
-    }
+  if (!opt.train_config.empty()) apply_settings_file(spec, opt.train_config);
   spec.env = opt.env;
   spec.env_arg = opt.env_args;
   spec.env_plugin = opt.env_plugins;
