@@ -10,6 +10,7 @@
 #include <nlohmann/json.hpp>
 #include <thread>
 
+#include "bench_timing.hpp"
 #include "bench_update.hpp"
 #include "commands.hpp"
 #include "posa/algo/trainer.hpp"
@@ -21,7 +22,7 @@
 namespace posa::cli {
 namespace {
 
-using Clock = std::chrono::steady_clock;
+using Clock = BenchClock;
 
 struct BenchOptions {
   bool json = false;
@@ -36,23 +37,12 @@ struct BenchOptions {
   UpdateBenchOptions update_grid;
 };
 
-double elapsed(Clock::time_point since) {
-  return std::chrono::duration<double>(Clock::now() - since).count();
-}
-
 // The machines posa is benchmarked on share their cores: the speed of a
 // core drifts by tens of percent within seconds. A ratio of two rates is
 // only meaningful when both were measured at the same time, so every
 // figure is measured in short windows interleaved with the raw physics,
 // and the median over the rounds is reported.
 constexpr double kWindowSeconds = 0.1;
-
-double median(std::vector<double> v) {
-  if (v.empty()) return 0.0;
-  std::sort(v.begin(), v.end());
-  const size_t n = v.size();
-  return n % 2 == 1 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
 
 // Environment steps per second that `mj_step` alone reaches on one thread
 // (simulator steps / frame skip), under random controls, restarting the

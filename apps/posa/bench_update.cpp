@@ -6,6 +6,7 @@
 #include <nlohmann/json.hpp>
 #include <thread>
 
+#include "bench_timing.hpp"
 #include "posa/algo/trainer.hpp"
 #include "posa/core/error.hpp"
 #include "posa/core/rng.hpp"
@@ -13,17 +14,7 @@
 namespace posa::cli {
 namespace {
 
-using Clock = std::chrono::steady_clock;
-
-double elapsed(Clock::time_point since) {
-  return std::chrono::duration<double>(Clock::now() - since).count();
-}
-
-double median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  const size_t n = v.size();
-  return n % 2 == 1 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
+using Clock = BenchClock;
 
 // Products of n x n float matrices on one thread, C += A B, for about
 // `seconds`: FLOP/s (2 n^3 per product).
