@@ -267,10 +267,19 @@ TEST(CliBench, JsonHasTheDocumentedKeys) {
 
 // Every settings file of configs/ is read and accepted by train (the
 // command line's flags override the file: a tiny run of its settings).
+const fs::path kConfigs = fs::path(POSA_TEST_DATA_DIR) / ".." / ".." / "configs";
+const std::string kTiny =
+    " --steps 256 --envs 2 --steps-per-iteration 128 --policy-hidden 8,8 --value-hidden 8,8 "
+    "--quiet --out ";
+
+nlohmann::json read_config(const fs::path& run) {
+  std::ifstream in(run / "config.json");
+  return nlohmann::json::parse(in);
+}
+
 TEST(CliTrain, EveryShippedConfigIsAccepted) {
-  const fs::path configs = fs::path(POSA_TEST_DATA_DIR) / ".." / ".." / "configs";
   int files = 0;
-  for (const auto& entry : fs::directory_iterator(configs)) {
+  for (const auto& entry : fs::recursive_directory_iterator(kConfigs)) {
     if (entry.path().extension() != ".toml") continue;
     ++files;
     const fs::path d = fresh_dir("config-" + entry.path().stem().string());
@@ -280,7 +289,51 @@ TEST(CliTrain, EveryShippedConfigIsAccepted) {
                            d.string());
     EXPECT_EQ(r.exit_code, 0) << entry.path() << ": " << r.output;
   }
-  EXPECT_GE(files, 1);
+  EXPECT_GE(files, 2);
+}
+
+// --tuned is the task's file in configs/tuned, compiled in: the same run
+// settings as --config with that file, and the command line overrides it.
+TEST(CliTrain, TunedSettingsAreTheTasksFileInConfigs) {
+  int tasks = 0;
+  for (const auto& entry : fs::directory_iterator(kConfigs / "tuned")) {
+    const std::string task = entry.path().stem().string();
+    ++tasks;
+    const fs::path tuned = fresh_dir("tuned-" + task), file = fresh_dir("tuned-file-" + task);
+    auto r = run_cli("train --env " + task + " --tuned" + kTiny + tuned.string());
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+    r = run_cli("train --env " + task + " --config " + entry.path().string() + kTiny +
+                file.string());
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+    EXPECT_EQ(read_config(tuned), read_config(file)) << task;
+    EXPECT_NE(read_config(tuned),
+              [&] {
+                const fs::path plain = fresh_dir("tuned-none-" + task);
+                EXPECT_EQ(run_cli("train --env " + task + kTiny + plain.string()).exit_code, 0);
+                return read_config(plain);
+              }())
+        << task << ": its tuned file changes nothing";
+    const fs::path over = fresh_dir("tuned-over-" + task);
+    r = run_cli("train --env " + task + " --tuned --init-log-std -0.25" + kTiny + over.string());
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+    EXPECT_EQ(read_config(over)["init_log_std"].get<double>(), -0.25);
+  }
+  EXPECT_GE(tasks, 1);
+}
+
+TEST(CliTrain, TunedNamesWhatIsMissing) {
+  auto r = run_cli("train --env Quadratic-m4-k2 --tuned" + kTiny + fresh_dir("tuned-q").string());
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.output.find("--tuned: no tuned settings for Quadratic-m4-k2 (tuned: "),
+            std::string::npos)
+      << r.output;
+  EXPECT_NE(r.output.find("Ant-v4"), std::string::npos) << r.output;
+  r = run_cli("train --resume " + fresh_dir("tuned-r").string() + " --tuned");
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.output.find("--tuned applies to a new run"), std::string::npos) << r.output;
+  r = run_cli("eval --tuned");
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.output.find("--tuned is an option of posa train"), std::string::npos) << r.output;
 }
 
 // The end-to-end runs with a settings file's settings on one thread: the

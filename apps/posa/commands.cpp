@@ -1,7 +1,9 @@
 #include "commands.hpp"
 
+#include <algorithm>
 #include <fstream>
 #include <map>
+#include <sstream>
 
 #include "posa/algo/spec.hpp"
 #include "posa/core/error.hpp"
@@ -39,13 +41,11 @@ std::string trim(const std::string& s) {
 
 }  // namespace
 
-std::vector<FileSetting> read_settings_file(const std::string& path) {
-  std::ifstream in(path);
-  POSA_REQUIRE(static_cast<bool>(in), "--config: cannot open " + path);
+std::vector<FileSetting> read_settings(std::istream& in, const std::string& name) {
   std::vector<FileSetting> out;
   std::string line;
   for (int number = 1; std::getline(in, line); ++number) {
-    const std::string where = path + ":" + std::to_string(number);
+    const std::string where = name + ":" + std::to_string(number);
     line = trim(line.substr(0, line.find('#')));
     if (line.empty() || line.front() == '[') continue;
     const auto eq = line.find('=');
@@ -65,6 +65,12 @@ std::vector<FileSetting> read_settings_file(const std::string& path) {
   return out;
 }
 
+std::vector<FileSetting> read_settings_file(const std::string& path) {
+  std::ifstream in(path);
+  POSA_REQUIRE(static_cast<bool>(in), "--config: cannot open " + path);
+  return read_settings(in, path);
+}
+
 void apply_settings_file(algo::RunSpec& spec, const std::string& path) {
   for (const auto& f : read_settings_file(path)) {
     try {
@@ -75,9 +81,58 @@ void apply_settings_file(algo::RunSpec& spec, const std::string& path) {
   }
 }
 
+namespace {
+
+// The value of `--name VALUE` or `--name=VALUE` in args, or "" if absent.
+std::string option_value(const std::vector<std::string>& args, const std::string& name) {
+  for (size_t i = 0; i < args.size(); ++i) {
+    if (args[i] == name && i + 1 < args.size()) return args[i + 1];
+    if (args[i].rfind(name + "=", 0) == 0) return args[i].substr(name.size() + 1);
+  }
+  return "";
+}
+
+void append_flags(const std::vector<FileSetting>& file, std::vector<std::string>& settings) {
+  for (const auto& s : file) {
+    settings.push_back(algo::find_setting(s.key)->flag());
+    settings.push_back(s.value);
+  }
+}
+
+// `--tuned`: the tuned settings of the run's task (--env, default
+// Hopper-v4), first of all settings.
+void expand_tuned(std::vector<std::string>& args, std::vector<std::string>& settings) {
+  const auto it = std::find(args.begin(), args.end(), "--tuned");
+  if (it == args.end()) return;
+  args.erase(it);
+  POSA_REQUIRE(!args.empty() && args.front() == "train", "--tuned is an option of posa train");
+  POSA_REQUIRE(option_value(args, "--resume").empty(),
+               "--tuned applies to a new run: a resumed run keeps its own settings");
+  std::string env = option_value(args, "--env");
+  if (env.empty()) env = algo::RunSpec{}.env;
+  const TunedSettings* tuned = find_tuned_settings(env);
+  if (tuned == nullptr) {
+    std::string known;
+    for (const auto& t : tuned_settings()) known += (known.empty() ? "" : ", ") + t.env;
+    throw Error("--tuned: no tuned settings for " + env +
+                " (tuned: " + (known.empty() ? std::string("none") : known) + ")");
+  }
+  std::istringstream text(tuned->text);
+  append_flags(read_settings(text, "configs/tuned/" + env + ".toml"), settings);
+}
+
+}  // namespace
+
+const TunedSettings* find_tuned_settings(const std::string& env) {
+  for (const auto& t : tuned_settings())
+    if (t.env == env) return &t;
+  return nullptr;
+}
+
 std::vector<std::string> expand_config_file(int argc, char** argv) {
   std::vector<std::string> args(argv + 1, argv + argc);
   std::vector<std::string> settings;
+  expand_tuned(args, settings);
   for (size_t i = 0; i < args.size(); ++i) {
     if (args[i] != "--config" && args[i].rfind("--config=", 0) != 0) continue;
     std::string path;
@@ -89,10 +144,7 @@ std::vector<std::string> expand_config_file(int argc, char** argv) {
     } else {
       path = args[i].substr(9);
     }
-    for (const auto& s : read_settings_file(path)) {
-      settings.push_back(algo::find_setting(s.key)->flag());
-      settings.push_back(s.value);
-    }
+    append_flags(read_settings_file(path), settings);
     args.erase(args.begin() + static_cast<long>(i), args.begin() + static_cast<long>(i + used));
     --i;
   }

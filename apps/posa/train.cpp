@@ -168,6 +168,11 @@ void register_train(CLI::App& app) {
   sub->add_option("--config",
                   "TOML/INI file of key = value lines, keys as the setting names "
                   "(learning_rate = 3e-4)");
+  // Expanded like --config; declared for the help text.
+  static const std::string tuned_help =
+      "start from the task's tuned settings (configs/tuned/<env>.toml; --config and the "
+      "command line override them)";
+  sub->add_flag("--tuned", tuned_help);
   add_run_settings(sub, opt->config, &opt->given);
   sub->add_option("--out", opt->out, "Run directory (default runs/<env>-<estimator>-s<seed>)");
   sub->add_option("--resume", opt->resume,
