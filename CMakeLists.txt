@@ -16,6 +16,11 @@ option(POSA_BUILD_TESTS "Build the unit tests" ON)
 option(POSA_BUILD_BENCH "Build the Google Benchmark microbenchmarks" ON)
 option(POSA_WITH_MPI "Data-parallel training across processes with MPI (when MPI is found)" ON)
 option(POSA_WITH_PYTHON "The Python package (when Python 3 and pybind11 are found)" ON)
+# The library's sources compiled eight to a translation unit: a build from
+# scratch under the CI's sanitizer flags takes 166 s instead of 271 s on 2
+# cores (each header is parsed and each template instantiated once per
+# batch). OFF rebuilds less after a one-file change.
+option(POSA_UNITY_BUILD "Compile the library's sources in batches (unity build)" ON)
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 # Debian's mujocoConfig.cmake names an include directory that its package

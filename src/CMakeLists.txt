@@ -24,6 +24,9 @@ endif()
 # an executable's (calls inside the library stay direct and inlinable).
 add_library(posa STATIC ${POSA_SOURCES})
 set_target_properties(posa PROPERTIES POSITION_INDEPENDENT_CODE ON)
+if(POSA_UNITY_BUILD)
+  set_target_properties(posa PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE 8)
+endif()
 target_compile_options(posa PRIVATE -fno-semantic-interposition)
 target_link_libraries(posa
   PUBLIC posa_headers Threads::Threads ${CMAKE_DL_LIBS}

@@ -24,6 +24,10 @@ add_dependencies(posa_tests posa_cli)
 # 28.2 s to 24.8 s), which the release and the sanitizer builds both pay.
 target_precompile_headers(posa_tests PRIVATE <gtest/gtest.h> <Eigen/Dense> <nlohmann/json.hpp>
                           <functional> <string> <vector>)
+if(POSA_UNITY_BUILD)
+  # Four test files to a translation unit (see POSA_UNITY_BUILD).
+  set_target_properties(posa_tests PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE 4)
+endif()
 foreach(plugin ${POSA_TEST_PLUGINS})
   add_dependencies(posa_tests posa_test_${plugin})
 endforeach()

@@ -19,6 +19,7 @@
 #include "posa/env/composite.hpp"
 #include "posa/env/mujoco/locomotion.hpp"
 #include "posa/env/registry.hpp"
+#include "random_action.hpp"
 #include "small_spec.hpp"
 
 namespace posa::env {
@@ -32,12 +33,7 @@ MujocoEnv& mujoco(Env& e) {
   return dynamic_cast<MujocoEnv&>(e);
 }
 
-std::vector<double> random_action(const Env& e, Rng& rng, double scale = 1.0) {
-  std::vector<double> a(static_cast<size_t>(e.act_dim()));
-  for (Index j = 0; j < e.act_dim(); ++j)
-    a[static_cast<size_t>(j)] = scale * rng.uniform(e.action_low()[j], e.action_high()[j]);
-  return a;
-}
+using testing::random_action;
 
 // Observations, rewards and ends of `steps` steps under random actions,
 // starting a new episode whenever one ends.

@@ -17,6 +17,7 @@
 #include "posa/env/mujoco/locomotion.hpp"
 #include "posa/env/registry.hpp"
 #include "posa/io/bytes.hpp"
+#include "random_action.hpp"
 
 namespace posa::env {
 namespace {
@@ -80,12 +81,7 @@ const std::vector<ModelFigures>& figures() {
   return f;
 }
 
-std::vector<double> random_action(const Env& e, Rng& rng, double scale = 1.0) {
-  std::vector<double> a(static_cast<size_t>(e.act_dim()));
-  for (Index j = 0; j < e.act_dim(); ++j)
-    a[static_cast<size_t>(j)] = scale * rng.uniform(e.action_low()[j], e.action_high()[j]);
-  return a;
-}
+using testing::random_action;
 
 TEST(MujocoModels, PublishedFigures) {
   for (const auto& f : figures()) {

@@ -23,7 +23,7 @@ namespace fs = std::filesystem;
 using testing::fresh_dir;
 using testing::run_cli;
 
-const std::string kSmall =
+const std::string kQuadraticSmall =
     "--env Quadratic-m4-k2 --envs 2 --steps-per-iteration 256 --minibatches 4 --epochs 2 --quiet";
 
 std::vector<std::vector<std::string>> csv(const fs::path& path) {
@@ -36,7 +36,7 @@ std::vector<std::vector<std::string>> csv(const fs::path& path) {
 
 TEST(TrainingEval, RowsAtTheIntervalAndTheBestCheckpoint) {
   const fs::path d = fresh_dir("eval-rows");
-  const auto r = run_cli("train " + kSmall +
+  const auto r = run_cli("train " + kQuadraticSmall +
                          " --steps 1536 --eval-every 2 --eval-episodes 4 --out " + d.string());
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const auto rows = csv(d / "eval.csv");
@@ -95,7 +95,8 @@ TEST(TrainingEval, StopsAtTheTargetReturn) {
 }
 
 TEST(TrainingEval, SettingsThatCannotGoTogether) {
-  auto r = run_cli("train " + kSmall + " --steps 512 --stop-at-return 5 --out /tmp/unused");
+  auto r =
+      run_cli("train " + kQuadraticSmall + " --steps 512 --stop-at-return 5 --out /tmp/unused");
   EXPECT_NE(r.output.find("stop_at_return needs evaluations: set eval_every"), std::string::npos)
       << r.output;
   r = run_cli("eval --run " + fresh_dir("no-best").string() + " --best");

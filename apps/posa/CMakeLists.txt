@@ -3,6 +3,9 @@ add_executable(posa_cli ${POSA_APP_SOURCES})
 # The whole library, with its symbols exported: environment plugins
 # (posa/env/plugin.hpp) take posa's code from the executable that loads them.
 set_target_properties(posa_cli PROPERTIES OUTPUT_NAME posa ENABLE_EXPORTS ON)
+if(POSA_UNITY_BUILD)
+  set_target_properties(posa_cli PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE 8)
+endif()
 target_link_libraries(posa_cli PRIVATE "$<LINK_LIBRARY:WHOLE_ARCHIVE,posa>" CLI11::CLI11 posa_warnings)
 
 # The tuned settings of each task (configs/tuned/<task>.toml), compiled in

@@ -9,6 +9,7 @@
 #include "posa/algo/trainer.hpp"
 #include "posa/algo/training_eval.hpp"
 #include "posa/core/error.hpp"
+#include "posa/core/number_text.hpp"
 #include "posa/io/checkpoint.hpp"
 #include "posa/version.hpp"
 
@@ -17,10 +18,7 @@ namespace fs = std::filesystem;
 namespace {
 
 std::string fmt(double v) {
-  if (std::isnan(v)) return "";
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%.6g", v);
-  return buf;
+  return std::isnan(v) ? std::string() : number_text(v);
 }
 
 }  // namespace

@@ -8,18 +8,13 @@
 
 #include "posa/algo/saved_policy.hpp"
 #include "posa/core/error.hpp"
+#include "posa/core/number_text.hpp"
 #include "posa/io/checkpoint.hpp"
 
 namespace posa::algo {
 namespace {
 
 constexpr std::uint64_t kSeedStream = 0xE7A1, kNoiseStream = 0xE7A2;
-
-std::string text(double v) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%.6g", v);
-  return buf;
-}
 
 }  // namespace
 
@@ -102,11 +97,11 @@ std::optional<Evaluation> TrainingEvaluator::after_iteration(Trainer& trainer) {
   for (int l : e.lengths) mean_length += l / static_cast<double>(e.lengths.size());
   const std::vector<std::string> row{std::to_string(trainer.iteration()),
                                      std::to_string(trainer.total_steps()),
-                                     text(e.mean),
-                                     text(e.std),
-                                     text(e.min),
-                                     text(e.max),
-                                     text(mean_length)};
+                                     number_text(e.mean),
+                                     number_text(e.std),
+                                     number_text(e.min),
+                                     number_text(e.max),
+                                     number_text(mean_length)};
   if (log_) log_->write_row(row);
   if (dir_ != nullptr && dir_->tensorboard() != nullptr)
     log_scalars(*dir_->tensorboard(), eval_columns(), row, trainer.total_steps());

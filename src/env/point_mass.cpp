@@ -16,7 +16,7 @@
 namespace posa::env {
 namespace {
 
-constexpr const char* kKnownOptions = "collision, radius, horizon";
+constexpr const char* kPointMassOptions = "collision, radius, horizon";
 constexpr int kMaxAgents = 1000;
 
 std::string base_id(int n) {
@@ -42,7 +42,7 @@ void apply_option(const std::string& id, const std::string& key, const std::stri
     if (!parse_number(value, spec.horizon) || spec.horizon <= 0)
       throw bad("expected a positive integer");
   } else {
-    throw Error(id + ": unknown option '" + key + "' (known: " + kKnownOptions + ")");
+    throw Error(id + ": unknown option '" + key + "' (known: " + kPointMassOptions + ")");
   }
 }
 

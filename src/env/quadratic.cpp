@@ -18,7 +18,7 @@
 namespace posa::env {
 namespace {
 
-constexpr const char* kKnownOptions = "seed, coupling, state, horizon, bound";
+constexpr const char* kQuadraticOptions = "seed, coupling, state, horizon, bound";
 // Largest M accepted: H is dense (M x M), so a typo such as m1000000 is
 // refused instead of allocating terabytes.
 constexpr int kMaxDims = 4096;
@@ -92,7 +92,7 @@ void apply_option(const std::string& id, const std::string& key, const std::stri
     if (!parse_number(value, spec.bound) || !std::isfinite(spec.bound) || spec.bound <= 0.0)
       throw bad("expected a finite number > 0");
   } else {
-    throw Error(id + ": unknown option '" + key + "' (known: " + kKnownOptions + ")");
+    throw Error(id + ": unknown option '" + key + "' (known: " + kQuadraticOptions + ")");
   }
 }
 

@@ -8,18 +8,13 @@
 #include <vector>
 
 #include "posa/core/error.hpp"
+#include "posa/core/number_text.hpp"
 
 namespace posa::partition {
 namespace {
 
 constexpr const char* kStateTag = "posa-partition-learner";
 constexpr std::uint32_t kStateVersion = 1;
-
-std::string num(double x) {
-  char buf[32];
-  std::snprintf(buf, sizeof(buf), "%.6g", x);
-  return buf;
-}
 
 std::vector<std::int32_t> labels_of(const Partition& p) {
   std::vector<std::int32_t> labels(static_cast<size_t>(p.num_dims()));
@@ -49,9 +44,9 @@ void check_config(const LearnerConfig& c, int num_dims) {
                "partition learner: subspaces must lie in 0.." + std::to_string(num_dims) +
                    " (0 = auto), got " + std::to_string(c.subspaces));
   POSA_REQUIRE(std::isfinite(c.tau) && c.tau >= 0.0,
-               "partition learner: tau must be a finite number >= 0, got " + num(c.tau));
+               "partition learner: tau must be a finite number >= 0, got " + number_text(c.tau));
   POSA_REQUIRE(c.smoothing >= 0.0 && c.smoothing < 1.0,
-               "partition learner: smoothing must lie in [0, 1), got " + num(c.smoothing));
+               "partition learner: smoothing must lie in [0, 1), got " + number_text(c.smoothing));
   POSA_REQUIRE(c.warmup >= 0,
                "partition learner: warmup must be >= 0, got " + std::to_string(c.warmup));
   POSA_REQUIRE(c.patience >= 1,

@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "posa/core/error.hpp"
+#include "posa/core/number_text.hpp"
 #include "posa/core/rng.hpp"
 
 namespace posa::partition {
@@ -34,12 +35,6 @@ constexpr double kSpectralRegularization = 1e-3;
 // The default tau of each auto-K rule (measured in bench/partition_study).
 constexpr double kComponentsTau = 2.0;
 constexpr double kLinkageTau = 2.0;
-
-std::string num(double x) {
-  char buf[32];
-  std::snprintf(buf, sizeof(buf), "%.6g", x);
-  return buf;
-}
 
 // The symmetric graph the methods work on: mean of both triangles, zero
 // diagonal.
@@ -484,7 +479,7 @@ void check_weights(const MatrixD& w, const std::string& what) {
       const double x = w(i, j);
       POSA_REQUIRE(std::isfinite(x), what + " has a non-finite entry at (" + std::to_string(i) +
                                          "," + std::to_string(j) + ")");
-      POSA_REQUIRE(x >= 0.0, what + " has a negative entry " + num(x) + " at (" +
+      POSA_REQUIRE(x >= 0.0, what + " has a negative entry " + number_text(x) + " at (" +
                                  std::to_string(i) + "," + std::to_string(j) + ")");
       scale = std::max(scale, x);
     }
@@ -492,8 +487,8 @@ void check_weights(const MatrixD& w, const std::string& what) {
     for (Index i = j + 1; i < m; ++i)
       POSA_REQUIRE(std::abs(w(i, j) - w(j, i)) <= kSymmetryTolerance * scale,
                    what + " is not symmetric: (" + std::to_string(i) + "," + std::to_string(j) +
-                       ") = " + num(w(i, j)) + " but (" + std::to_string(j) + "," +
-                       std::to_string(i) + ") = " + num(w(j, i)));
+                       ") = " + number_text(w(i, j)) + " but (" + std::to_string(j) + "," +
+                       std::to_string(i) + ") = " + number_text(w(j, i)));
 }
 
 Partition split(const MatrixD& w, int k, SplitMethod method) {
@@ -541,7 +536,7 @@ int auto_k(const MatrixD& w, double tau) {
 int auto_k(const MatrixD& w, double tau, AutoKRule rule) {
   check_weights(w, "auto_k: the weight matrix");
   POSA_REQUIRE(std::isfinite(tau) && tau >= 0.0,
-               "auto_k: tau must be a finite number >= 0, got " + num(tau));
+               "auto_k: tau must be a finite number >= 0, got " + number_text(tau));
   const int m = static_cast<int>(w.rows());
   if (m == 1) return 1;
   const MatrixD g = symmetric_graph(w);
