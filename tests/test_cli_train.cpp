@@ -283,10 +283,8 @@ TEST(CliTrain, EveryShippedConfigIsAccepted) {
     if (entry.path().extension() != ".toml") continue;
     ++files;
     const fs::path d = fresh_dir("config-" + entry.path().stem().string());
-    const auto r = run_cli("train --env Ant-v4 --config " + entry.path().string() +
-                           " --steps 256 --envs 2 --steps-per-iteration 128 --policy-hidden 8,8 "
-                           "--value-hidden 8,8 --quiet --out " +
-                           d.string());
+    const auto r =
+        run_cli("train --env Ant-v4 --config " + entry.path().string() + kTiny + d.string());
     EXPECT_EQ(r.exit_code, 0) << entry.path() << ": " << r.output;
   }
   EXPECT_GE(files, 2);
