@@ -15,8 +15,11 @@
 #include "posa/core/rng.hpp"
 #include "posa/core/thread_pool.hpp"
 #include "posa/critic/wide_deep.hpp"
+#include "posa/estimator/policy_gradient.hpp"
 #include "posa/estimator/surrogate.hpp"
+#include "posa/nn/mlp.hpp"
 #include "posa/partition/learner.hpp"
+#include "posa/policy/gaussian_policy.hpp"
 
 namespace {
 
@@ -100,6 +103,57 @@ BENCHMARK(BM_UnifiedSurrogate)
     ->Args({40, 8, 0})
     ->Args({40, 8, 1})
     ->Args({40, 40, 0});
+
+// Arguments: cols (a minibatch half), hidden. A Hopper-sized policy (11
+// observations, 3 actions, one block): the whole policy step of a PPO
+// minibatch half (log-probabilities, surrogate, backward through the
+// Gaussian and its mean network), beside the bare mean network's forward
+// and backward on the same batch, whose difference is the Gaussian's share.
+void BM_PolicyGradient(benchmark::State& state) {
+  const Index cols = state.range(0), hidden = state.range(1);
+  constexpr Index kObs = 11, kAct = 3;
+  Rng rng(4);
+  posa::policy::GaussianPolicyConfig config;
+  config.obs_dim = kObs;
+  config.act_dim = kAct;
+  config.hidden = {hidden, hidden};
+  posa::policy::GaussianPolicy pi(config, Partition::single_block(kAct));
+  pi.init(rng);
+  const Matrix obs = normal_matrix(kObs, cols, rng), act = normal_matrix(kAct, cols, rng);
+  const Matrix logp_old = normal_matrix(1, cols, rng), adv = normal_matrix(1, cols, rng);
+  posa::estimator::PolicyGradientWorkspace ws;
+  Vector grad = Vector::Zero(pi.num_params());
+  for (auto _ : state) {
+    const auto stats = posa::estimator::policy_gradient(
+        pi, {.obs = &obs, .act = &act, .logp_old = &logp_old, .adv = &adv}, 0.2, 1.0f, 0.0f, ws,
+        grad.data());
+    benchmark::DoNotOptimize(stats.loss);
+    benchmark::DoNotOptimize(grad.data());
+  }
+  state.SetItemsProcessed(state.iterations() * cols);
+}
+BENCHMARK(BM_PolicyGradient)->ArgNames({"cols", "hidden"})->ArgsProduct({{32, 64}, {64}});
+
+void BM_MeanNetworkForwardBackward(benchmark::State& state) {
+  const Index cols = state.range(0), hidden = state.range(1);
+  constexpr Index kObs = 11, kAct = 3;
+  Rng rng(4);
+  const posa::nn::Mlp net(kObs, {hidden, hidden}, kAct, posa::nn::Activation::kTanh);
+  Vector params(net.num_params());
+  net.init_orthogonal(params.data(), rng, Scalar(1.41421356), Scalar(0.01));
+  const Matrix obs = normal_matrix(kObs, cols, rng), up = normal_matrix(kAct, cols, rng);
+  posa::nn::Mlp::Cache cache;
+  Vector grad = Vector::Zero(net.num_params());
+  for (auto _ : state) {
+    benchmark::DoNotOptimize(net.forward(params.data(), obs, cache).data());
+    net.backward(params.data(), obs, cache, up, grad.data());
+    benchmark::DoNotOptimize(grad.data());
+  }
+  state.SetItemsProcessed(state.iterations() * cols);
+}
+BENCHMARK(BM_MeanNetworkForwardBackward)
+    ->ArgNames({"cols", "hidden"})
+    ->ArgsProduct({{32, 64}, {64}});
 
 // Arguments: m. A planted block structure plus noise, fresh each call.
 void BM_PartitionLearnerUpdate(benchmark::State& state) {

@@ -122,11 +122,20 @@ TEST(Trainer, PresetsSetUpTheirPartitionBaselineAndCovariance) {
   EXPECT_THROW(Trainer{c}, Error);  // Hopper has no known partition
 }
 
+// The update's two parts (policy, value network) run on two threads, or in
+// turn on one; with three, either worker may take the second part.
 TEST(Trainer, SameSeedSameRunOnAnyThreadCount) {
-  RunSpec a = small_config("Hopper-v4", 2), b = a;
+  RunSpec a = small_config("Hopper-v4", 2), b = a, c = a;
   b.threads = 1;
-  Trainer ta(a), tb(b);
-  for (int i = 0; i < 2; ++i) expect_same(signature(ta.iterate()), signature(tb.iterate()));
+  c.threads = 3;
+  Trainer ta(a), tb(b), tc(c);
+  for (int i = 0; i < 2; ++i) {
+    const auto sa = signature(ta.iterate());
+    expect_same(sa, signature(tb.iterate()));
+    expect_same(sa, signature(tc.iterate()));
+  }
+  EXPECT_EQ(ta.policy().params(), tb.policy().params());
+  EXPECT_EQ(ta.policy().params(), tc.policy().params());
 }
 
 TEST(Trainer, CorruptedOrMismatchedCheckpointsAreRejected) {

@@ -296,7 +296,8 @@ int run_bench(const BenchOptions& opt) {
         "asdg with "
         "%s, %d thread%s; phases: medians in ms per iteration, update is "
         "wall-clock, "
-        "policy_thr and value_thr are thread time summed over the update's two threads\n",
+        "policy_thr and value_thr are each network's working time (one thread each, waits left "
+        "out)\n",
         kWindowSeconds, opt.num_envs,
         opt.train_config.empty() ? "the default settings" : opt.train_config.c_str(),
         opt.train_threads, opt.train_threads == 1 ? "" : "s");

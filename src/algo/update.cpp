@@ -1,9 +1,12 @@
 #include "posa/algo/update.hpp"
 
 #include <algorithm>
+#include <array>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <functional>
+#include <thread>
 
 #include "posa/core/error.hpp"
 #include "posa/core/rng.hpp"
@@ -18,33 +21,46 @@ double seconds_since(Clock::time_point start) {
   return std::chrono::duration<double>(Clock::now() - start).count();
 }
 
-// The arguments of one minibatch's two halves.
-struct Minibatch {
+// What a part reads: the run, the rollout and this epoch's order.
+struct Epoch {
   const RunSpec& spec;
-  const TrainState& state;
+  TrainState& state;
   const RolloutBuffer& buffer;
   UpdateWorkspace& ws;
+  dist::Communicator& comm;
   bool stein;
-  int index;  // within the epoch
+  double lr;
 };
 
-void gather(const Minibatch& m, MinibatchHalf& half) {
-  const RolloutBuffer& b = m.buffer;
-  const Index offset = m.index * m.spec.minibatch_size() + half.begin;
-  for (Index j = 0; j < half.obs.cols(); ++j) {
-    const Index s = m.ws.perm[static_cast<size_t>(offset + j)];
-    half.obs.col(j) = b.obs.col(s);
-    if (m.spec.time_input) half.value_obs.col(j) = b.value_obs.col(s);
-    half.act.col(j) = b.act.col(s);
-    half.logp_old.col(j) = b.logp.col(s);
+// Rollout column of the minibatch's j-th sample.
+Index sample(const Epoch& e, int index, Index j) {
+  return e.ws.perm[static_cast<size_t>(index * e.spec.minibatch_size() + j)];
+}
+
+void gather_policy(const Epoch& e, int index, PolicyPart& part) {
+  const RolloutBuffer& b = e.buffer;
+  for (Index j = 0; j < part.obs.cols(); ++j) {
+    const Index s = sample(e, index, j);
+    part.obs.col(j) = b.obs.col(s);
+    part.act.col(j) = b.act.col(s);
+    part.logp_old.col(j) = b.logp.col(s);
     // Per-block advantages A_k = Ahat - b_k (b = 0 without a baseline).
-    half.adv.col(j) = b.baselines.col(s).unaryExpr([&](Scalar x) { return b.adv[s] - x; });
-    if (m.stein) {
-      half.xi.col(j) = b.xi.col(s);
-      half.qgrad.col(j) = b.qgrad.col(s);
+    part.adv.col(j) = b.baselines.col(s).unaryExpr([&](Scalar x) { return b.adv[s] - x; });
+    if (e.stein) {
+      part.xi.col(j) = b.xi.col(s);
+      part.qgrad.col(j) = b.qgrad.col(s);
     }
-    half.ret[j] = b.ret[s];
-    half.val_old[j] = b.val[s];
+  }
+}
+
+void gather_value(const Epoch& e, int index, ValuePart& part) {
+  const RolloutBuffer& b = e.buffer;
+  const Matrix& in = e.spec.time_input ? b.value_obs : b.obs;
+  for (Index j = 0; j < part.obs.cols(); ++j) {
+    const Index s = sample(e, index, j);
+    part.obs.col(j) = in.col(s);
+    part.ret[j] = b.ret[s];
+    part.val_old[j] = b.val[s];
   }
 }
 
@@ -67,109 +83,125 @@ ValueLoss value_loss(Scalar v, Scalar ret, Scalar v_old, Scalar clip, bool clip_
   return out;
 }
 
-// The value network's loss over the half (value_coef / minibatch times the
-// sum: its share of the minibatch mean) and its gradient.
-void value_half(const Minibatch& m, MinibatchHalf& half) {
-  const ValueModel& vm = m.state.value;
-  const Matrix& in = m.spec.time_input ? half.value_obs : half.obs;
-  const auto& v = vm.net.forward(vm.params.data(), in, half.value_cache);
-  const auto clip = static_cast<Scalar>(m.spec.clip);
-  const auto scale = static_cast<Scalar>(m.spec.value_coef / m.spec.minibatch_size());
+// The policy's gradient over the minibatch (the surrogate's mean, and the
+// entropy bonus) into part.grad; returns the surrogate's statistics.
+estimator::SurrogateStats policy_gradient(const Epoch& e, int index, PolicyPart& part) {
+  gather_policy(e, index, part);
+  part.grad.setZero();
+  return estimator::policy_gradient(
+      e.state.policy,
+      {.obs = &part.obs,
+       .act = &part.act,
+       .logp_old = &part.logp_old,
+       .adv = &part.adv,
+       .xi = e.stein ? &part.xi : nullptr,
+       .qgrad = e.stein ? &part.qgrad : nullptr},
+      e.spec.clip, Scalar(1), -static_cast<Scalar>(e.spec.entropy_coef), part.pg, part.grad.data());
+}
+
+// The value network's gradient of value_coef times the minibatch mean of
+// the value loss into part.grad; returns the loss's sum over the samples.
+double value_gradient(const Epoch& e, int index, ValuePart& part) {
+  gather_value(e, index, part);
+  part.grad.setZero();
+  const ValueModel& vm = e.state.value;
+  const auto& v = vm.net.forward(vm.params.data(), part.obs, part.cache);
+  const auto clip = static_cast<Scalar>(e.spec.clip);
+  const auto scale = static_cast<Scalar>(e.spec.value_coef / e.spec.minibatch_size());
   double total = 0.0;
-  for (Index j = 0; j < half.obs.cols(); ++j) {
-    const ValueLoss l = value_loss(v(0, j), half.ret[j], half.val_old[j], clip, m.spec.clip_value);
+  for (Index j = 0; j < part.obs.cols(); ++j) {
+    const ValueLoss l = value_loss(v(0, j), part.ret[j], part.val_old[j], clip, e.spec.clip_value);
     total += static_cast<double>(l.loss);
-    half.grad_v(0, j) = scale * l.grad;
+    part.grad_v(0, j) = scale * l.grad;
   }
-  vm.net.backward(vm.params.data(), in, half.value_cache, half.grad_v, half.value_grad.data());
-  half.value_loss = total;
+  vm.net.backward(vm.params.data(), part.obs, part.cache, part.grad_v, part.grad.data());
+  return total;
 }
 
-void run_half(const Minibatch& m, int h) {
-  MinibatchHalf& half = m.ws.halves[static_cast<size_t>(h)];
-  const auto start = Clock::now();
-  half.policy_grad.setZero();
-  half.value_grad.setZero();
-  half.surrogate = {};
-  half.value_loss = 0.0;
-  half.policy_seconds = half.value_seconds = 0.0;
-  const Index cols = half.obs.cols();
-  if (cols == 0) return;  // a minibatch of one sample
-  gather(m, half);
-  // The surrogate is a mean over the half; its share of the minibatch mean
-  // is cols / mb. The entropy bonus does not depend on the samples: added
-  // once, by half 0.
-  const auto share = static_cast<Scalar>(static_cast<double>(cols) / m.spec.minibatch_size());
-  const Scalar entropy = h == 0 ? -static_cast<Scalar>(m.spec.entropy_coef) : Scalar(0);
-  half.surrogate =
-      estimator::policy_gradient(m.state.policy,
-                                 {.obs = &half.obs,
-                                  .act = &half.act,
-                                  .logp_old = &half.logp_old,
-                                  .adv = &half.adv,
-                                  .xi = m.stein ? &half.xi : nullptr,
-                                  .qgrad = m.stein ? &half.qgrad : nullptr},
-                                 m.spec.clip, share, entropy, half.pg, half.policy_grad.data());
-  half.policy_seconds = seconds_since(start);
-  const auto value_start = Clock::now();
-  value_half(m, half);
-  half.value_seconds = seconds_since(value_start);
-}
-
-// The minibatch's gradients, the halves' summed in a fixed order, and in a
-// distributed run averaged over the ranks (every rank's minibatch is the
-// same size: the mean of their gradients is the gradient of the union).
-void combine_halves(UpdateWorkspace& ws, dist::Communicator& comm) {
-  ws.policy_grad = ws.halves[0].policy_grad;
-  ws.policy_grad += ws.halves[1].policy_grad;
-  ws.value_grad = ws.halves[0].value_grad;
-  ws.value_grad += ws.halves[1].value_grad;
-  if (comm.size() == 1) return;
-  const Index np = ws.policy_grad.size(), nv = ws.value_grad.size();
-  ws.grad_reduce.head(np) = ws.policy_grad;
-  ws.grad_reduce.tail(nv) = ws.value_grad;
+// A distributed run's minibatch gradients averaged over the ranks (every
+// rank's minibatch is the same size: the mean of their gradients is the
+// gradient of the union), both in one message.
+void average_over_ranks(UpdateWorkspace& ws, dist::Communicator& comm) {
+  const Index np = ws.policy.grad.size(), nv = ws.value.grad.size();
+  ws.grad_reduce.head(np) = ws.policy.grad;
+  ws.grad_reduce.tail(nv) = ws.value.grad;
   comm.sum(ws.grad_reduce.data(), ws.grad_reduce.size());
   const auto inv = static_cast<Scalar>(1.0 / comm.size());
-  ws.policy_grad = ws.grad_reduce.head(np) * inv;
-  ws.value_grad = ws.grad_reduce.tail(nv) * inv;
+  ws.policy.grad = ws.grad_reduce.head(np) * inv;
+  ws.value.grad = ws.grad_reduce.tail(nv) * inv;
 }
 
-// Sums of the minibatch statistics over an iteration.
-struct UpdateTotals {
-  double policy_loss = 0, value_loss = 0, kl = 0, clip_frac = 0, grad_norm = 0;
-  long count = 0;
+Vector& part_gradient(UpdateWorkspace& ws, int part) {
+  return part == 0 ? ws.policy.grad : ws.value.grad;
+}
+
+// The two parts' meeting point, once per minibatch: a spin handshake
+// (a minibatch's work is tens of microseconds, shorter than a sleep and a
+// wake-up). With one thread the parts run in turn and never wait.
+class Handshake {
+ public:
+  // Returns when the other part has made as many calls; false when it
+  // failed (its error is the pool's to report).
+  bool meet(long& calls) {
+    ++calls;
+    arrivals_.fetch_add(1, std::memory_order_acq_rel);
+    for (int spins = 0; arrivals_.load(std::memory_order_acquire) < 2 * calls; ++spins) {
+      if (failed_.load(std::memory_order_acquire)) return false;
+      if (spins >= 4096) std::this_thread::yield();
+    }
+    return true;
+  }
+  void fail() { failed_.store(true, std::memory_order_release); }
+
+ private:
+  std::atomic<long> arrivals_{0};
+  std::atomic<bool> failed_{false};
 };
 
-void add_minibatch(const UpdateWorkspace& ws, double grad_norm, Index mb, UpdateTotals& totals,
-                   PhaseTimes& times) {
-  // The minibatch's sums first, then the iteration's (an order the golden
-  // runs fix).
-  estimator::SurrogateStats ss;
-  double value_loss = 0.0;
-  for (const auto& half : ws.halves) {
-    times.policy_update += half.policy_seconds;
-    times.value_update += half.value_seconds;
-    ss.loss += half.surrogate.loss;
-    ss.approx_kl += half.surrogate.approx_kl;
-    ss.clip_frac += half.surrogate.clip_frac;
-    value_loss += half.value_loss;
+// The joint norm of both parts' gradients of minibatch `index` (the norm
+// nn::global_norm computes) for the global-norm clip. With a handshake
+// (one rank, the parts on two threads) each part adds its own squared
+// norm and waits for the other's; false when the other failed. Without
+// (both gradients complete, on the calling thread) a distributed run
+// first averages them over the ranks.
+bool joint_norm(const Epoch& e, int part, int index, Handshake* shake, long& calls, double& norm) {
+  UpdateWorkspace& ws = e.ws;
+  if (!shake) {
+    if (e.comm.size() > 1) average_over_ranks(ws, e.comm);
+    norm = nn::global_norm({&ws.policy.grad, &ws.value.grad});
+    return true;
   }
-  totals.policy_loss += ss.loss;
-  totals.value_loss += value_loss / static_cast<double>(mb);
-  totals.kl += ss.approx_kl;
-  totals.clip_frac += ss.clip_frac;
-  totals.grad_norm += grad_norm;
-  ++totals.count;
+  double(&squared)[2] = ws.squared_norm[index % 2];
+  squared[part] = part_gradient(ws, part).template cast<double>().squaredNorm();
+  if (!shake->meet(calls)) return false;
+  norm = std::sqrt(0.0 + squared[0] + squared[1]);
+  return true;
 }
+
+// Sums of the minibatch statistics over an iteration, each written by one
+// part only (on its own cache line: the parts run on two cores).
+struct alignas(64) PolicyTotals {
+  double loss = 0, kl = 0, clip_frac = 0, grad_norm = 0, seconds = 0;
+  long count = 0;
+};
+struct alignas(64) ValueTotals {
+  double loss = 0, seconds = 0;
+};
+struct UpdateTotals {
+  PolicyTotals policy;
+  ValueTotals value;
+};
 
 void finish_stats(const TrainState& state, const UpdateTotals& t, double lr,
                   IterationStats& stats) {
-  const auto n = static_cast<double>(t.count);
-  stats.policy_loss = t.policy_loss / n;
-  stats.value_loss = t.value_loss / n;
-  stats.approx_kl = t.kl / n;
-  stats.clip_frac = t.clip_frac / n;
-  stats.grad_norm = t.grad_norm / n;
+  const auto n = static_cast<double>(t.policy.count);
+  stats.policy_loss = t.policy.loss / n;
+  stats.value_loss = t.value.loss / n;
+  stats.approx_kl = t.policy.kl / n;
+  stats.clip_frac = t.policy.clip_frac / n;
+  stats.grad_norm = t.policy.grad_norm / n;
+  stats.times.policy_update += t.policy.seconds;
+  stats.times.value_update += t.value.seconds;
   stats.learning_rate = lr;
   stats.entropy = state.policy.entropy();
   check_finite(state.iteration, "policy loss", stats.policy_loss);
@@ -182,28 +214,113 @@ void finish_stats(const TrainState& state, const UpdateTotals& t, double lr,
                it + ": value parameters are not finite; the last good checkpoint is kept");
 }
 
-void fit_halves(UpdateWorkspace& ws, const TrainState& state) {
+void fit_blocks(UpdateWorkspace& ws, const TrainState& state) {
   const Index k = state.policy.partition().num_blocks();
-  for (auto& half : ws.halves) {
-    const Index cols = half.obs.cols();
-    if (half.logp_old.rows() != k) half.logp_old.setZero(k, cols);
-    if (half.adv.rows() != k) half.adv.setZero(k, cols);
+  PolicyPart& part = ws.policy;
+  const Index cols = part.obs.cols();
+  if (part.logp_old.rows() != k) part.logp_old.setZero(k, cols);
+  if (part.adv.rows() != k) part.adv.setZero(k, cols);
+}
+
+// What a part's gradient of one minibatch gives its step.
+struct PartGradient {
+  estimator::SurrogateStats surrogate;  // the policy's
+  double value_loss = 0.0;              // the value network's, summed over the samples
+  double seconds = 0.0;
+};
+
+// Part 0's (the policy's) or part 1's (the value network's) gradient of
+// minibatch `index`.
+PartGradient gradient(const Epoch& e, int part, int index) {
+  const auto start = Clock::now();
+  PartGradient g;
+  if (part == 0) {
+    g.surrogate = policy_gradient(e, index, e.ws.policy);
+  } else {
+    g.value_loss = value_gradient(e, index, e.ws.value);
+  }
+  g.seconds = seconds_since(start);
+  return g;
+}
+
+// The part's clipped Adam step and its statistics, given the joint norm.
+void step(const Epoch& e, int part, double norm, const PartGradient& g, UpdateTotals& totals) {
+  const auto start = Clock::now();
+  Vector& grad = part_gradient(e.ws, part);
+  grad *= nn::clip_factor(norm, e.spec.max_grad_norm);
+  if (part == 0) {
+    e.state.policy_adam.step(e.state.policy.params(), grad, e.lr);
+    PolicyTotals& t = totals.policy;
+    t.loss += g.surrogate.loss;
+    t.kl += g.surrogate.approx_kl;
+    t.clip_frac += g.surrogate.clip_frac;
+    t.grad_norm += norm;
+    ++t.count;
+    t.seconds += g.seconds + seconds_since(start);
+  } else {
+    e.state.value_adam.step(e.state.value.params, grad, e.lr);
+    ValueTotals& t = totals.value;
+    t.loss += g.value_loss / static_cast<double>(e.spec.minibatch_size());
+    t.seconds += g.seconds + seconds_since(start);
   }
 }
 
-// The policy's (part 0) and the value network's (part 1) Adam steps.
-struct AdamStep {
-  TrainState& state;
-  UpdateWorkspace& ws;
-  double lr;
-  void operator()(int part) const {
-    if (part == 0) {
-      state.policy_adam.step(state.policy.params(), ws.policy_grad, lr);
-    } else {
-      state.value_adam.step(state.value.params, ws.value_grad, lr);
+// One part's minibatches of an epoch, on its own thread.
+void part_epoch(const Epoch& e, int part, Handshake& shake, UpdateTotals& totals) {
+  long calls = 0;
+  try {
+    for (int index = 0; index < e.spec.minibatches; ++index) {
+      const PartGradient g = gradient(e, part, index);
+      double norm = 0.0;
+      if (!joint_norm(e, part, index, &shake, calls, norm)) return;
+      step(e, part, norm, g, totals);
     }
+  } catch (...) {
+    shake.fail();
+    throw;
   }
-};
+}
+
+// Both parts' minibatches of an epoch in turn, on the calling thread: the
+// same arithmetic in the same order.
+void serial_epoch(const Epoch& e, UpdateTotals& totals) {
+  long calls = 0;
+  for (int index = 0; index < e.spec.minibatches; ++index) {
+    const PartGradient g0 = gradient(e, 0, index), g1 = gradient(e, 1, index);
+    double norm = 0.0;
+    joint_norm(e, 0, index, nullptr, calls, norm);
+    step(e, 0, norm, g0, totals);
+    step(e, 1, norm, g1, totals);
+  }
+}
+
+// A distributed run's epoch: the parts side by side on the pool, the
+// average over the ranks between them on the calling thread (MPI is
+// called from the main thread only).
+void distributed_epoch(const Epoch& e, ThreadPool& pool, UpdateTotals& totals) {
+  long calls = 0;
+  std::array<PartGradient, 2> g;
+  double norm = 0.0;
+  struct Phase {
+    const Epoch& e;
+    std::array<PartGradient, 2>& g;
+    double& norm;
+    UpdateTotals& totals;
+    int index;
+  };
+  for (int index = 0; index < e.spec.minibatches; ++index) {
+    const Phase ph{e, g, norm, totals, index};
+    const std::function<void(int)> differentiate = [&ph](int part) {
+      ph.g[static_cast<size_t>(part)] = gradient(ph.e, part, ph.index);
+    };
+    const std::function<void(int)> steps = [&ph](int part) {
+      step(ph.e, part, ph.norm, ph.g[static_cast<size_t>(part)], ph.totals);
+    };
+    pool.run(2, differentiate);
+    joint_norm(e, 0, index, nullptr, calls, norm);
+    pool.run(2, steps);
+  }
+}
 
 }  // namespace
 
@@ -234,27 +351,21 @@ UpdateWorkspace make_update_workspace(const RunSpec& spec, const TrainState& sta
   UpdateWorkspace ws;
   const Index obs_dim = state.policy.obs_dim(), act_dim = state.policy.act_dim();
   const Index mb = spec.minibatch_size();
-  const Index np = state.policy.num_params(), nv = state.value.params.size();
   ws.perm.resize(static_cast<size_t>(spec.batch_size()));
-  for (int h = 0; h < 2; ++h) {
-    MinibatchHalf& half = ws.halves[static_cast<size_t>(h)];
-    half.begin = mb * h / 2;
-    const Index cols = mb * (h + 1) / 2 - half.begin;
-    half.obs.setZero(obs_dim, cols);
-    if (spec.time_input) half.value_obs.setZero(obs_dim + 1, cols);
-    half.act.setZero(act_dim, cols);
-    half.xi.setZero(act_dim, cols);
-    half.qgrad.setZero(act_dim, cols);
-    half.grad_v.setZero(1, cols);
-    half.ret.setZero(cols);
-    half.val_old.setZero(cols);
-    half.policy_grad.setZero(np);
-    half.value_grad.setZero(nv);
-  }
-  fit_halves(ws, state);
-  ws.policy_grad.setZero(np);
-  ws.value_grad.setZero(nv);
-  if (ranks > 1) ws.grad_reduce.setZero(np + nv);
+  PolicyPart& p = ws.policy;
+  p.obs.setZero(obs_dim, mb);
+  p.act.setZero(act_dim, mb);
+  p.xi.setZero(act_dim, mb);
+  p.qgrad.setZero(act_dim, mb);
+  p.grad.setZero(state.policy.num_params());
+  ValuePart& v = ws.value;
+  v.obs.setZero(spec.time_input ? obs_dim + 1 : obs_dim, mb);
+  v.ret.setZero(mb);
+  v.val_old.setZero(mb);
+  v.grad_v.setZero(1, mb);
+  v.grad.setZero(state.value.params.size());
+  fit_blocks(ws, state);
+  if (ranks > 1) ws.grad_reduce.setZero(p.grad.size() + v.grad.size());
   return ws;
 }
 
@@ -262,28 +373,33 @@ void update_policy_value(const RunSpec& spec, const estimator::EstimatorSpec& es
                          TrainState& state, const RolloutBuffer& buffer, UpdateWorkspace& ws,
                          Workers& workers, IterationStats& stats) {
   const double lr = iteration_learning_rate(spec, state);
-  const bool stein = estimator.baseline == estimator::Baseline::kStein;
-  fit_halves(ws, state);
-  // The pool's jobs capture one reference each, so that std::function
-  // keeps them inline instead of allocating.
-  const AdamStep step{state, ws, lr};
-  const std::function<void(int)> adam = [&step](int part) { step(part); };
+  fit_blocks(ws, state);
+  const Epoch e{
+      spec, state, buffer, ws, workers.comm, estimator.baseline == estimator::Baseline::kStein, lr};
+  ThreadPool& pool = workers.envs.pool();
   UpdateTotals totals;
   for (Index i = 0; i < spec.batch_size(); ++i) ws.perm[static_cast<size_t>(i)] = i;
   for (int epoch = 0; epoch < spec.epochs; ++epoch) {
     shuffle(ws.perm, state.rng);
-    for (int index = 0; index < spec.minibatches; ++index) {
-      const Minibatch m{spec, state, buffer, ws, stein, index};
-      const std::function<void(int)> halves = [&m](int h) { run_half(m, h); };
-      workers.envs.pool().run(2, halves);
-      const auto start = Clock::now();
-      combine_halves(ws, workers.comm);
-      const double norm =
-          nn::clip_global_norm({&ws.policy_grad, &ws.value_grad}, spec.max_grad_norm);
-      workers.envs.pool().run(2, adam);
-      stats.times.policy_update += seconds_since(start);
-      add_minibatch(ws, norm, spec.minibatch_size(), totals, stats.times);
+    if (pool.num_threads() == 1) {
+      serial_epoch(e, totals);
+      continue;
     }
+    if (workers.comm.size() > 1) {
+      distributed_epoch(e, pool, totals);
+      continue;
+    }
+    Handshake shake;
+    // One reference captured, so that std::function keeps it inline.
+    struct Parts {
+      const Epoch& e;
+      Handshake& shake;
+      UpdateTotals& totals;
+    } parts{e, shake, totals};
+    const std::function<void(int)> job = [&parts](int part) {
+      part_epoch(parts.e, part, parts.shake, parts.totals);
+    };
+    pool.run(2, job);
   }
   finish_stats(state, totals, lr, stats);
 }

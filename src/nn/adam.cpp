@@ -75,11 +75,15 @@ double global_norm(std::initializer_list<const Vector*> grads) {
   return joint_norm(grads);
 }
 
+Scalar clip_factor(double norm, double max_norm) {
+  // The 1e-6 matches the common PyTorch clip_grad_norm_ convention.
+  return norm > max_norm ? static_cast<Scalar>(max_norm / (norm + 1e-6)) : Scalar(1);
+}
+
 double clip_global_norm(std::initializer_list<Vector*> grads, double max_norm) {
   const double norm = joint_norm(grads);
   if (norm > max_norm) {
-    // The 1e-6 matches the common PyTorch clip_grad_norm_ convention.
-    const auto scale = static_cast<Scalar>(max_norm / (norm + 1e-6));
+    const Scalar scale = clip_factor(norm, max_norm);
     for (Vector* g : grads) *g *= scale;
   }
   return norm;

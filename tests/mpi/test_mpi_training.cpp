@@ -224,6 +224,22 @@ INSTANTIATE_TEST_SUITE_P(Mpi, RanksStayIdentical,
                            return testing::env_estimator_name(info.param.env, info.param.estimator);
                          });
 
+// A distributed update runs the two networks side by side on the pool with
+// the ranks' average between them; it is the same arithmetic as one
+// thread's, so the thread count does not change the run.
+TEST(Mpi, SameRunOnAnyThreadCount) {
+  const algo::RunSpec one = small_config("Hopper-v4", "asdg", 3);
+  algo::RunSpec two = one;
+  two.threads = 2;
+  algo::Trainer a(one, &comm()), b(two, &comm());
+  for (int it = 0; it < 3; ++it) {
+    const algo::IterationStats sa = a.iterate(), sb = b.iterate();
+    EXPECT_EQ(sa.policy_loss, sb.policy_loss) << "iteration " << it + 1;
+    EXPECT_EQ(sa.grad_norm, sb.grad_norm) << "iteration " << it + 1;
+    EXPECT_EQ(shared_state(a), shared_state(b)) << "iteration " << it + 1;
+  }
+}
+
 // The KL-targeted learning rate follows the KL averaged over the ranks,
 // so every rank keeps the same rate (and the same parameters).
 TEST(Mpi, KlTargetedRateIsTheSameOnEveryRank) {

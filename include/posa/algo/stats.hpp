@@ -14,10 +14,10 @@ struct PhaseTimes {
   double env_step = 0.0;    // VecEnv steps, observation and reward normalisation
   double advantages = 0.0;  // GAE and the critic's baselines
   double update = 0.0;      // wall-clock time of the epochs of minibatch steps (2 threads)
-  // Thread time within the update, summed over its threads: gather,
-  // log-probabilities, surrogate and backward (policy), forward and
-  // backward (value); the gradient sums, clip and Adam steps count to the
-  // policy.
+  // Each network's working time within the update (its own thread's, the
+  // wait for the other network's gradient norm left out): gather,
+  // log-probabilities, surrogate, backward, clip and Adam step (policy);
+  // gather, forward, backward, clip and Adam step (value).
   double policy_update = 0.0;
   double value_update = 0.0;
   double critic_fit = 0.0;

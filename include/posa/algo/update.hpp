@@ -4,13 +4,18 @@
 // instrument shares) and on the value network, with global gradient-norm
 // clipping and Adam.
 //
-// A minibatch is cut into two fixed halves, each gathered and
-// differentiated (policy and value) on its own thread; the halves'
-// gradients are summed in a fixed order, so the result does not depend on
-// the thread count. In a distributed run every rank's minibatch gradient
-// is averaged over the ranks before the step.
+// The work is split by network, not by sample: part 0 differentiates the
+// policy over the whole minibatch and takes its Adam step, part 1 the value
+// network, each on its own thread of the pool for a whole epoch. The two
+// meet once per minibatch, to exchange their gradients' squared norms for
+// the global-norm clip (in a distributed run, to average both gradients
+// over the ranks first). Each part reads and writes only its own network,
+// so no parameter or gradient moves between the cores; with one thread the
+// parts take turns per minibatch, with the same arithmetic, so the result
+// does not depend on the thread count. (Measured on Hopper-v4, 64-wide
+// networks, minibatches of 64: see docs/RESULTS.md, "One network per
+// thread".)
 
-#include <array>
 #include <vector>
 
 #include "posa/algo/rollout.hpp"
@@ -23,29 +28,35 @@
 
 namespace posa::algo {
 
-// One half of a minibatch, gathered from the rollout (cols samples).
-struct MinibatchHalf {
-  Index begin = 0;      // first column within the minibatch
-  Matrix obs, act;      // obs_dim, act_dim x cols
-  Matrix value_obs;     // obs_dim + 1 x cols: [obs; tau] (time_input only)
-  Matrix logp_old;      // K x cols
-  Matrix adv;           // K x cols: per-block advantages A - b_k
-  Matrix xi, qgrad;     // act_dim x cols (stein only)
-  Vector ret, val_old;  // cols: value targets and values at collection
-  Matrix grad_v;        // 1 x cols: d(value loss)/dv
+// The policy's part of a minibatch: its samples gathered from the rollout,
+// its gradient and workspace (mb = the minibatch size).
+struct PolicyPart {
+  Matrix obs, act;   // obs_dim, act_dim x mb
+  Matrix logp_old;   // K x mb
+  Matrix adv;        // K x mb: per-block advantages A - b_k
+  Matrix xi, qgrad;  // act_dim x mb (stein only)
   estimator::PolicyGradientWorkspace pg;
-  nn::Mlp::Cache value_cache;
-  Vector policy_grad, value_grad;       // this half's gradients
-  estimator::SurrogateStats surrogate;  // weighted by the half's share of the minibatch
-  double value_loss = 0.0;              // sum over the half's samples of 0.5 (v - R)^2
-  double policy_seconds = 0.0, value_seconds = 0.0;
+  Vector grad;  // the policy's parameters
+};
+
+// The value network's part of a minibatch.
+struct ValuePart {
+  Matrix obs;           // the value input: obs_dim (+ 1 with time_input) x mb
+  Vector ret, val_old;  // mb: value targets and values at collection
+  Matrix grad_v;        // 1 x mb: d(value loss)/dv
+  nn::Mlp::Cache cache;
+  Vector grad;  // the value network's parameters
 };
 
 struct UpdateWorkspace {
   std::vector<Index> perm;  // batch: this epoch's order of the samples
-  std::array<MinibatchHalf, 2> halves;
-  Vector policy_grad, value_grad;  // the minibatch's gradients
-  Vector grad_reduce;              // distributed runs: both, averaged over the ranks
+  PolicyPart policy;
+  ValuePart value;
+  // The parts' squared gradient norms, by minibatch parity (a part may
+  // write the next minibatch's before the other has read this one's).
+  double squared_norm[2][2] = {};
+  double norm[2] = {};  // distributed runs: the joint norm, by parity
+  Vector grad_reduce;   // distributed runs: both gradients, averaged over the ranks
 };
 
 UpdateWorkspace make_update_workspace(const RunSpec& spec, const TrainState& state, int ranks);

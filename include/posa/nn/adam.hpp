@@ -47,6 +47,10 @@ class Adam {
 // Euclidean norm of the concatenation of `grads`.
 double global_norm(std::initializer_list<const Vector*> grads);
 
+// The factor clip_global_norm scales by: max_norm / (norm + 1e-6) when
+// norm exceeds max_norm, else 1.
+Scalar clip_factor(double norm, double max_norm);
+
 // Scales every vector in `grads` by one factor so that their joint norm is
 // at most `max_norm` (no-op below it). Returns the norm before clipping.
 double clip_global_norm(std::initializer_list<Vector*> grads, double max_norm);
