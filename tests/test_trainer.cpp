@@ -123,12 +123,25 @@ TEST(Trainer, PresetsSetUpTheirPartitionBaselineAndCovariance) {
 }
 
 // The update's two parts (policy, value network) run on two threads, or in
-// turn on one; with three, either worker may take the second part.
-TEST(Trainer, SameSeedSameRunOnAnyThreadCount) {
-  RunSpec a = small_config("Hopper-v4", 2), b = a, c = a;
+// turn on one; with three, either worker may take the second part. On
+// Hopper-v4 the networks are alike and the policy is all part 0's; with 40
+// action dimensions part 1 takes a share of the policy's columns as well.
+class SameRunOnAnyThreadCount : public ::testing::TestWithParam<const char*> {};
+
+TEST_P(SameRunOnAnyThreadCount, OneTwoOrThreeThreads) {
+  RunSpec a = small_config(GetParam(), 2), b = a, c = a;
+  algo::set_setting(a, "estimator", "asdg");
+  b = c = a;
   b.threads = 1;
   c.threads = 3;
   Trainer ta(a), tb(b), tc(c);
+  const Index mb = a.minibatch_size();
+  const Index first = policy_share_columns(mb, ta.policy().num_params(), ta.value_params().size());
+  if (std::string(GetParam()) == "Hopper-v4") {
+    EXPECT_EQ(first, mb);
+  } else {
+    EXPECT_LT(first, mb);
+  }
   for (int i = 0; i < 2; ++i) {
     const auto sa = signature(ta.iterate());
     expect_same(sa, signature(tb.iterate()));
@@ -136,6 +149,24 @@ TEST(Trainer, SameSeedSameRunOnAnyThreadCount) {
   }
   EXPECT_EQ(ta.policy().params(), tb.policy().params());
   EXPECT_EQ(ta.policy().params(), tc.policy().params());
+  EXPECT_EQ(ta.value_params(), tc.value_params());
+}
+
+INSTANTIATE_TEST_SUITE_P(Trainer, SameRunOnAnyThreadCount,
+                         ::testing::Values("Hopper-v4", "Quadratic-m40-k8"), [](const auto& info) {
+                           return testing::env_estimator_name(info.param, "asdg");
+                         });
+
+// The policy's share 0: the whole minibatch for alike networks, an even
+// split (in blocks of 16 columns) as the policy's work grows without bound,
+// and the balance p c = p (mb - c) + v mb between.
+TEST(Update, PolicySharesBalanceTheTwoThreads) {
+  EXPECT_EQ(policy_share_columns(64, 5138, 4993), 64);
+  EXPECT_EQ(policy_share_columns(64, 1000, 4000), 64);  // the value network is the larger
+  EXPECT_EQ(policy_share_columns(64, 1000000, 1), 32);
+  EXPECT_EQ(policy_share_columns(256, 3000, 1000), 176);  // 256 * 4/6 = 170.7: 11 blocks of 16
+  EXPECT_EQ(policy_share_columns(7, 1000000, 1), 4);      // at least half
+  EXPECT_EQ(policy_share_columns(1, 1000000, 1), 1);
 }
 
 TEST(Trainer, CorruptedOrMismatchedCheckpointsAreRejected) {

@@ -37,18 +37,18 @@ Index sample(const Epoch& e, int index, Index j) {
   return e.ws.perm[static_cast<size_t>(index * e.spec.minibatch_size() + j)];
 }
 
-void gather_policy(const Epoch& e, int index, PolicyPart& part) {
+void gather_policy(const Epoch& e, int index, PolicyShare& share) {
   const RolloutBuffer& b = e.buffer;
-  for (Index j = 0; j < part.obs.cols(); ++j) {
-    const Index s = sample(e, index, j);
-    part.obs.col(j) = b.obs.col(s);
-    part.act.col(j) = b.act.col(s);
-    part.logp_old.col(j) = b.logp.col(s);
+  for (Index j = 0; j < share.obs.cols(); ++j) {
+    const Index s = sample(e, index, share.begin + j);
+    share.obs.col(j) = b.obs.col(s);
+    share.act.col(j) = b.act.col(s);
+    share.logp_old.col(j) = b.logp.col(s);
     // Per-block advantages A_k = Ahat - b_k (b = 0 without a baseline).
-    part.adv.col(j) = b.baselines.col(s).unaryExpr([&](Scalar x) { return b.adv[s] - x; });
+    share.adv.col(j) = b.baselines.col(s).unaryExpr([&](Scalar x) { return b.adv[s] - x; });
     if (e.stein) {
-      part.xi.col(j) = b.xi.col(s);
-      part.qgrad.col(j) = b.qgrad.col(s);
+      share.xi.col(j) = b.xi.col(s);
+      share.qgrad.col(j) = b.qgrad.col(s);
     }
   }
 }
@@ -83,20 +83,26 @@ ValueLoss value_loss(Scalar v, Scalar ret, Scalar v_old, Scalar clip, bool clip_
   return out;
 }
 
-// The policy's gradient over the minibatch (the surrogate's mean, and the
-// entropy bonus) into part.grad; returns the surrogate's statistics.
-estimator::SurrogateStats policy_gradient(const Epoch& e, int index, PolicyPart& part) {
-  gather_policy(e, index, part);
-  part.grad.setZero();
-  return estimator::policy_gradient(
-      e.state.policy,
-      {.obs = &part.obs,
-       .act = &part.act,
-       .logp_old = &part.logp_old,
-       .adv = &part.adv,
-       .xi = e.stein ? &part.xi : nullptr,
-       .qgrad = e.stein ? &part.qgrad : nullptr},
-      e.spec.clip, Scalar(1), -static_cast<Scalar>(e.spec.entropy_coef), part.pg, part.grad.data());
+// The gradient of the policy's share of the minibatch (the surrogate's
+// mean times the share's part of it; the entropy bonus in share 0) into
+// share.grad, and the surrogate's statistics into share.surrogate.
+void policy_gradient(const Epoch& e, int index, int which, PolicyShare& share) {
+  const Index cols = share.obs.cols();
+  share.grad.setZero();
+  share.surrogate = {};
+  if (cols == 0) return;
+  gather_policy(e, index, share);
+  const auto weight = static_cast<Scalar>(static_cast<double>(cols) / e.spec.minibatch_size());
+  const Scalar entropy = which == 0 ? -static_cast<Scalar>(e.spec.entropy_coef) : Scalar(0);
+  share.surrogate =
+      estimator::policy_gradient(e.state.policy,
+                                 {.obs = &share.obs,
+                                  .act = &share.act,
+                                  .logp_old = &share.logp_old,
+                                  .adv = &share.adv,
+                                  .xi = e.stein ? &share.xi : nullptr,
+                                  .qgrad = e.stein ? &share.qgrad : nullptr},
+                                 e.spec.clip, weight, entropy, share.pg, share.grad.data());
 }
 
 // The value network's gradient of value_coef times the minibatch mean of
@@ -122,60 +128,72 @@ double value_gradient(const Epoch& e, int index, ValuePart& part) {
 // rank's minibatch is the same size: the mean of their gradients is the
 // gradient of the union), both in one message.
 void average_over_ranks(UpdateWorkspace& ws, dist::Communicator& comm) {
-  const Index np = ws.policy.grad.size(), nv = ws.value.grad.size();
-  ws.grad_reduce.head(np) = ws.policy.grad;
+  Vector& policy = ws.policy[0].grad;
+  const Index np = policy.size(), nv = ws.value.grad.size();
+  ws.grad_reduce.head(np) = policy;
   ws.grad_reduce.tail(nv) = ws.value.grad;
   comm.sum(ws.grad_reduce.data(), ws.grad_reduce.size());
   const auto inv = static_cast<Scalar>(1.0 / comm.size());
-  ws.policy.grad = ws.grad_reduce.head(np) * inv;
+  policy = ws.grad_reduce.head(np) * inv;
   ws.value.grad = ws.grad_reduce.tail(nv) * inv;
 }
 
-Vector& part_gradient(UpdateWorkspace& ws, int part) {
-  return part == 0 ? ws.policy.grad : ws.value.grad;
+// The minibatch's policy gradient and statistics: share 1's added to
+// share 0's (when share 1 has columns).
+void add_policy_shares(UpdateWorkspace& ws) {
+  PolicyShare &first = ws.policy[0], &second = ws.policy[1];
+  if (second.obs.cols() == 0) return;
+  first.grad += second.grad;
+  first.surrogate.loss += second.surrogate.loss;
+  first.surrogate.approx_kl += second.surrogate.approx_kl;
+  first.surrogate.clip_frac += second.surrogate.clip_frac;
 }
 
-// The two parts' meeting point, once per minibatch: a spin handshake
-// (a minibatch's work is tens of microseconds, shorter than a sleep and a
-// wake-up). With one thread the parts run in turn and never wait.
-class Handshake {
+Vector& part_gradient(UpdateWorkspace& ws, int part) {
+  return part == 0 ? ws.policy[0].grad : ws.value.grad;
+}
+
+// Where the parts of a threaded epoch wait for each other, by spinning: a
+// minibatch's work is tens of microseconds, shorter than a sleep and a
+// wake-up. Each counter has its own cache line. Every wait returns false
+// instead when the other part has failed (its error is the pool's to
+// report).
+class PartSync {
  public:
-  // Returns when the other part has made as many calls; false when it
-  // failed (its error is the pool's to report).
-  bool meet(long& calls) {
-    ++calls;
+  // Part 1's share of the policy in minibatch i is complete.
+  void post_share() { shares_.fetch_add(1, std::memory_order_release); }
+  bool wait_share(long i) { return wait_until(shares_, i + 1); }
+  // Part 0 has stepped the policy of minibatch i (part 1's next share
+  // reads it).
+  void post_step() { steps_.fetch_add(1, std::memory_order_release); }
+  bool wait_steps(long count) { return wait_until(steps_, count); }
+  // Both parts have reached minibatch i's joint norm.
+  bool meet(long i) {
     arrivals_.fetch_add(1, std::memory_order_acq_rel);
-    for (int spins = 0; arrivals_.load(std::memory_order_acquire) < 2 * calls; ++spins) {
+    return wait_until(arrivals_, 2 * (i + 1));
+  }
+  void fail() { failed_.store(true, std::memory_order_release); }
+
+ private:
+  bool wait_until(const std::atomic<long>& counter, long count) {
+    for (int spins = 0; counter.load(std::memory_order_acquire) < count; ++spins) {
       if (failed_.load(std::memory_order_acquire)) return false;
       if (spins >= 4096) std::this_thread::yield();
     }
     return true;
   }
-  void fail() { failed_.store(true, std::memory_order_release); }
-
- private:
-  std::atomic<long> arrivals_{0};
-  std::atomic<bool> failed_{false};
+  alignas(64) std::atomic<long> shares_{0};
+  alignas(64) std::atomic<long> steps_{0};
+  alignas(64) std::atomic<long> arrivals_{0};
+  alignas(64) std::atomic<bool> failed_{false};
 };
 
-// The joint norm of both parts' gradients of minibatch `index` (the norm
-// nn::global_norm computes) for the global-norm clip. With a handshake
-// (one rank, the parts on two threads) each part adds its own squared
-// norm and waits for the other's; false when the other failed. Without
-// (both gradients complete, on the calling thread) a distributed run
-// first averages them over the ranks.
-bool joint_norm(const Epoch& e, int part, int index, Handshake* shake, long& calls, double& norm) {
+// The joint norm of both parts' complete gradients (the global-norm clip's),
+// a distributed run's first averaged over the ranks.
+double joint_norm(const Epoch& e) {
   UpdateWorkspace& ws = e.ws;
-  if (!shake) {
-    if (e.comm.size() > 1) average_over_ranks(ws, e.comm);
-    norm = nn::global_norm({&ws.policy.grad, &ws.value.grad});
-    return true;
-  }
-  double(&squared)[2] = ws.squared_norm[index % 2];
-  squared[part] = part_gradient(ws, part).template cast<double>().squaredNorm();
-  if (!shake->meet(calls)) return false;
-  norm = std::sqrt(0.0 + squared[0] + squared[1]);
-  return true;
+  if (e.comm.size() > 1) average_over_ranks(ws, e.comm);
+  return nn::global_norm({&ws.policy[0].grad, &ws.value.grad});
 }
 
 // Sums of the minibatch statistics over an iteration, each written by one
@@ -216,30 +234,38 @@ void finish_stats(const TrainState& state, const UpdateTotals& t, double lr,
 
 void fit_blocks(UpdateWorkspace& ws, const TrainState& state) {
   const Index k = state.policy.partition().num_blocks();
-  PolicyPart& part = ws.policy;
-  const Index cols = part.obs.cols();
-  if (part.logp_old.rows() != k) part.logp_old.setZero(k, cols);
-  if (part.adv.rows() != k) part.adv.setZero(k, cols);
+  for (PolicyShare& share : ws.policy) {
+    const Index cols = share.obs.cols();
+    if (share.logp_old.rows() != k) share.logp_old.setZero(k, cols);
+    if (share.adv.rows() != k) share.adv.setZero(k, cols);
+  }
 }
 
-// What a part's gradient of one minibatch gives its step.
+// What a part's gradients of one minibatch give its step.
 struct PartGradient {
-  estimator::SurrogateStats surrogate;  // the policy's
-  double value_loss = 0.0;              // the value network's, summed over the samples
+  double value_loss = 0.0;  // the value network's, summed over the samples
   double seconds = 0.0;
 };
 
-// Part 0's (the policy's) or part 1's (the value network's) gradient of
-// minibatch `index`.
-PartGradient gradient(const Epoch& e, int part, int index) {
+// Share `which` of the policy's gradient of minibatch `index`, timed.
+void timed_policy_share(const Epoch& e, int index, int which, PartGradient& g) {
   const auto start = Clock::now();
+  policy_gradient(e, index, which, e.ws.policy[static_cast<size_t>(which)]);
+  g.seconds += seconds_since(start);
+}
+
+void timed_value(const Epoch& e, int index, PartGradient& g) {
+  const auto start = Clock::now();
+  g.value_loss = value_gradient(e, index, e.ws.value);
+  g.seconds += seconds_since(start);
+}
+
+// Part 0's gradient of minibatch `index` (the policy's share 0), or part
+// 1's (the policy's share 1, then the value network), without waiting.
+PartGradient gradient(const Epoch& e, int part, int index) {
   PartGradient g;
-  if (part == 0) {
-    g.surrogate = policy_gradient(e, index, e.ws.policy);
-  } else {
-    g.value_loss = value_gradient(e, index, e.ws.value);
-  }
-  g.seconds = seconds_since(start);
+  timed_policy_share(e, index, part, g);
+  if (part == 1) timed_value(e, index, g);
   return g;
 }
 
@@ -250,10 +276,11 @@ void step(const Epoch& e, int part, double norm, const PartGradient& g, UpdateTo
   grad *= nn::clip_factor(norm, e.spec.max_grad_norm);
   if (part == 0) {
     e.state.policy_adam.step(e.state.policy.params(), grad, e.lr);
+    const estimator::SurrogateStats& ss = e.ws.policy[0].surrogate;
     PolicyTotals& t = totals.policy;
-    t.loss += g.surrogate.loss;
-    t.kl += g.surrogate.approx_kl;
-    t.clip_frac += g.surrogate.clip_frac;
+    t.loss += ss.loss;
+    t.kl += ss.approx_kl;
+    t.clip_frac += ss.clip_frac;
     t.grad_norm += norm;
     ++t.count;
     t.seconds += g.seconds + seconds_since(start);
@@ -265,18 +292,51 @@ void step(const Epoch& e, int part, double norm, const PartGradient& g, UpdateTo
   }
 }
 
-// One part's minibatches of an epoch, on its own thread.
-void part_epoch(const Epoch& e, int part, Handshake& shake, UpdateTotals& totals) {
-  long calls = 0;
+// Part 0's gradient of minibatch `index` on its own thread: share 0, then
+// share 1's added once part 1 has posted it. False when part 1 failed.
+bool threaded_policy_gradient(const Epoch& e, int index, bool shared, PartSync& sync,
+                              PartGradient& g) {
+  timed_policy_share(e, index, 0, g);
+  if (!shared) return true;
+  if (!sync.wait_share(index)) return false;
+  add_policy_shares(e.ws);
+  return true;
+}
+
+// Part 1's: its share of the policy, once part 0 has stepped the policy of
+// the minibatch before (and posted at once, so that part 0 need not wait
+// for the value network too), then the value network.
+bool threaded_value_gradient(const Epoch& e, int index, bool shared, PartSync& sync,
+                             PartGradient& g) {
+  if (shared) {
+    if (!sync.wait_steps(index)) return false;
+    timed_policy_share(e, index, 1, g);
+    sync.post_share();
+  }
+  timed_value(e, index, g);
+  return true;
+}
+
+// One part's minibatches of an epoch, on its own thread (one rank). The
+// parts exchange their squared gradient norms for the joint one: the sum
+// nn::global_norm forms, in its order.
+void part_epoch(const Epoch& e, int part, PartSync& sync, UpdateTotals& totals) {
+  UpdateWorkspace& ws = e.ws;
+  const bool shared = ws.policy[1].obs.cols() > 0;
   try {
     for (int index = 0; index < e.spec.minibatches; ++index) {
-      const PartGradient g = gradient(e, part, index);
-      double norm = 0.0;
-      if (!joint_norm(e, part, index, &shake, calls, norm)) return;
-      step(e, part, norm, g, totals);
+      PartGradient g;
+      const bool ok = part == 0 ? threaded_policy_gradient(e, index, shared, sync, g)
+                                : threaded_value_gradient(e, index, shared, sync, g);
+      if (!ok) return;
+      double(&squared)[2] = ws.squared_norm[index % 2];
+      squared[part] = part_gradient(ws, part).template cast<double>().squaredNorm();
+      if (!sync.meet(index)) return;
+      step(e, part, std::sqrt(0.0 + squared[0] + squared[1]), g, totals);
+      if (part == 0 && shared) sync.post_step();
     }
   } catch (...) {
-    shake.fail();
+    sync.fail();
     throw;
   }
 }
@@ -284,11 +344,10 @@ void part_epoch(const Epoch& e, int part, Handshake& shake, UpdateTotals& totals
 // Both parts' minibatches of an epoch in turn, on the calling thread: the
 // same arithmetic in the same order.
 void serial_epoch(const Epoch& e, UpdateTotals& totals) {
-  long calls = 0;
   for (int index = 0; index < e.spec.minibatches; ++index) {
     const PartGradient g0 = gradient(e, 0, index), g1 = gradient(e, 1, index);
-    double norm = 0.0;
-    joint_norm(e, 0, index, nullptr, calls, norm);
+    add_policy_shares(e.ws);
+    const double norm = joint_norm(e);
     step(e, 0, norm, g0, totals);
     step(e, 1, norm, g1, totals);
   }
@@ -298,7 +357,6 @@ void serial_epoch(const Epoch& e, UpdateTotals& totals) {
 // average over the ranks between them on the calling thread (MPI is
 // called from the main thread only).
 void distributed_epoch(const Epoch& e, ThreadPool& pool, UpdateTotals& totals) {
-  long calls = 0;
   std::array<PartGradient, 2> g;
   double norm = 0.0;
   struct Phase {
@@ -317,7 +375,8 @@ void distributed_epoch(const Epoch& e, ThreadPool& pool, UpdateTotals& totals) {
       step(ph.e, part, ph.norm, ph.g[static_cast<size_t>(part)], ph.totals);
     };
     pool.run(2, differentiate);
-    joint_norm(e, 0, index, nullptr, calls, norm);
+    add_policy_shares(e.ws);
+    norm = joint_norm(e);
     pool.run(2, steps);
   }
 }
@@ -347,25 +406,39 @@ void adapt_learning_rate(const RunSpec& spec, TrainState& state, double approx_k
                                                  spec.lr_min, spec.lr_max);
 }
 
+Index policy_share_columns(Index mb, Index policy_params, Index value_params) {
+  constexpr Index kBlock = 16;
+  const double p = static_cast<double>(policy_params), v = static_cast<double>(value_params);
+  const double balanced = static_cast<double>(mb) * (p + v) / (2.0 * p);
+  const Index cols = std::lround(balanced / kBlock) * kBlock;
+  return std::clamp(cols, (mb + 1) / 2, mb);
+}
+
 UpdateWorkspace make_update_workspace(const RunSpec& spec, const TrainState& state, int ranks) {
   UpdateWorkspace ws;
   const Index obs_dim = state.policy.obs_dim(), act_dim = state.policy.act_dim();
   const Index mb = spec.minibatch_size();
+  const Index np = state.policy.num_params(), nv = state.value.params.size();
   ws.perm.resize(static_cast<size_t>(spec.batch_size()));
-  PolicyPart& p = ws.policy;
-  p.obs.setZero(obs_dim, mb);
-  p.act.setZero(act_dim, mb);
-  p.xi.setZero(act_dim, mb);
-  p.qgrad.setZero(act_dim, mb);
-  p.grad.setZero(state.policy.num_params());
+  const Index first = policy_share_columns(mb, np, nv);
+  for (int h = 0; h < 2; ++h) {
+    PolicyShare& share = ws.policy[static_cast<size_t>(h)];
+    share.begin = h == 0 ? 0 : first;
+    const Index cols = h == 0 ? first : mb - first;
+    share.obs.setZero(obs_dim, cols);
+    share.act.setZero(act_dim, cols);
+    share.xi.setZero(act_dim, cols);
+    share.qgrad.setZero(act_dim, cols);
+    share.grad.setZero(np);
+  }
   ValuePart& v = ws.value;
   v.obs.setZero(spec.time_input ? obs_dim + 1 : obs_dim, mb);
   v.ret.setZero(mb);
   v.val_old.setZero(mb);
   v.grad_v.setZero(1, mb);
-  v.grad.setZero(state.value.params.size());
+  v.grad.setZero(nv);
   fit_blocks(ws, state);
-  if (ranks > 1) ws.grad_reduce.setZero(p.grad.size() + v.grad.size());
+  if (ranks > 1) ws.grad_reduce.setZero(np + nv);
   return ws;
 }
 
@@ -389,15 +462,15 @@ void update_policy_value(const RunSpec& spec, const estimator::EstimatorSpec& es
       distributed_epoch(e, pool, totals);
       continue;
     }
-    Handshake shake;
+    PartSync sync;
     // One reference captured, so that std::function keeps it inline.
     struct Parts {
       const Epoch& e;
-      Handshake& shake;
+      PartSync& sync;
       UpdateTotals& totals;
-    } parts{e, shake, totals};
+    } parts{e, sync, totals};
     const std::function<void(int)> job = [&parts](int part) {
-      part_epoch(parts.e, part, parts.shake, parts.totals);
+      part_epoch(parts.e, part, parts.sync, parts.totals);
     };
     pool.run(2, job);
   }

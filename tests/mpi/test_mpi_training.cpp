@@ -226,12 +226,16 @@ INSTANTIATE_TEST_SUITE_P(Mpi, RanksStayIdentical,
 
 // A distributed update runs the two networks side by side on the pool with
 // the ranks' average between them; it is the same arithmetic as one
-// thread's, so the thread count does not change the run.
+// thread's, so the thread count does not change the run. With 40 action
+// dimensions the value network's part takes a share of the policy's
+// columns too.
 TEST(Mpi, SameRunOnAnyThreadCount) {
-  const algo::RunSpec one = small_config("Hopper-v4", "asdg", 3);
+  const algo::RunSpec one = small_config("Quadratic-m40-k8", "asdg", 3);
   algo::RunSpec two = one;
   two.threads = 2;
   algo::Trainer a(one, &comm()), b(two, &comm());
+  const Index mb = one.minibatch_size();
+  EXPECT_LT(algo::policy_share_columns(mb, a.policy().num_params(), a.value_params().size()), mb);
   for (int it = 0; it < 3; ++it) {
     const algo::IterationStats sa = a.iterate(), sb = b.iterate();
     EXPECT_EQ(sa.policy_loss, sb.policy_loss) << "iteration " << it + 1;

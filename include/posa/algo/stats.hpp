@@ -14,10 +14,12 @@ struct PhaseTimes {
   double env_step = 0.0;    // VecEnv steps, observation and reward normalisation
   double advantages = 0.0;  // GAE and the critic's baselines
   double update = 0.0;      // wall-clock time of the epochs of minibatch steps (2 threads)
-  // Each network's working time within the update (its own thread's, the
-  // wait for the other network's gradient norm left out): gather,
+  // Each part's working time within the update (algo/update.hpp; its own
+  // thread's, the waits for the other part left out): gather,
   // log-probabilities, surrogate, backward, clip and Adam step (policy);
-  // gather, forward, backward, clip and Adam step (value).
+  // gather, forward, backward, clip and Adam step (value), plus the
+  // policy's columns that part takes when the policy is the much larger
+  // network.
   double policy_update = 0.0;
   double value_update = 0.0;
   double critic_fit = 0.0;

@@ -5,17 +5,20 @@
 // clipping and Adam.
 //
 // The work is split by network, not by sample: part 0 differentiates the
-// policy over the whole minibatch and takes its Adam step, part 1 the value
+// policy over the minibatch and takes its Adam step, part 1 the value
 // network, each on its own thread of the pool for a whole epoch. The two
-// meet once per minibatch, to exchange their gradients' squared norms for
-// the global-norm clip (in a distributed run, to average both gradients
-// over the ranks first). Each part reads and writes only its own network,
-// so no parameter or gradient moves between the cores; with one thread the
-// parts take turns per minibatch, with the same arithmetic, so the result
-// does not depend on the thread count. (Measured on Hopper-v4, 64-wide
-// networks, minibatches of 64: see docs/RESULTS.md, "One network per
-// thread".)
+// meet once per minibatch to exchange their gradients' squared norms for
+// the global-norm clip. Each part reads and writes only its own network,
+// so no parameter or gradient moves between the cores. When the policy's
+// work per sample is much larger than the value network's (many action
+// dimensions), part 1 also takes a share of the policy's columns, and part
+// 0 adds that share's gradient to its own. With one thread the parts take
+// turns, and in a distributed run they are dispatched per minibatch with
+// the ranks' average between them on the calling thread; the arithmetic
+// is the same in every case, so the result does not depend on the thread
+// count. (Measured in docs/RESULTS.md, "One network per thread".)
 
+#include <array>
 #include <vector>
 
 #include "posa/algo/rollout.hpp"
@@ -28,18 +31,20 @@
 
 namespace posa::algo {
 
-// The policy's part of a minibatch: its samples gathered from the rollout,
-// its gradient and workspace (mb = the minibatch size).
-struct PolicyPart {
-  Matrix obs, act;   // obs_dim, act_dim x mb
-  Matrix logp_old;   // K x mb
-  Matrix adv;        // K x mb: per-block advantages A - b_k
-  Matrix xi, qgrad;  // act_dim x mb (stein only)
+// A share of the policy's minibatch: its columns [begin, begin + cols)
+// gathered from the rollout, its gradient and workspace.
+struct PolicyShare {
+  Index begin = 0;   // first column within the minibatch
+  Matrix obs, act;   // obs_dim, act_dim x cols
+  Matrix logp_old;   // K x cols
+  Matrix adv;        // K x cols: per-block advantages A - b_k
+  Matrix xi, qgrad;  // act_dim x cols (stein only)
   estimator::PolicyGradientWorkspace pg;
-  Vector grad;  // the policy's parameters
+  Vector grad;                          // the policy's parameters
+  estimator::SurrogateStats surrogate;  // weighted by the share's part of the minibatch
 };
 
-// The value network's part of a minibatch.
+// The value network's part of a minibatch (mb samples).
 struct ValuePart {
   Matrix obs;           // the value input: obs_dim (+ 1 with time_input) x mb
   Vector ret, val_old;  // mb: value targets and values at collection
@@ -50,14 +55,22 @@ struct ValuePart {
 
 struct UpdateWorkspace {
   std::vector<Index> perm;  // batch: this epoch's order of the samples
-  PolicyPart policy;
+  // Share 0 is part 0's; share 1 (no columns unless the policy's work
+  // outweighs the value network's) is part 1's. Share 0's gradient becomes
+  // the minibatch's.
+  std::array<PolicyShare, 2> policy;
   ValuePart value;
   // The parts' squared gradient norms, by minibatch parity (a part may
   // write the next minibatch's before the other has read this one's).
   double squared_norm[2][2] = {};
-  double norm[2] = {};  // distributed runs: the joint norm, by parity
-  Vector grad_reduce;   // distributed runs: both gradients, averaged over the ranks
+  Vector grad_reduce;  // distributed runs: both gradients, averaged over the ranks
 };
+
+// Columns of the policy's share 0 in a minibatch of mb: all of them when
+// the networks' per-sample work (taken as their parameter counts) is
+// alike; else the split that gives both threads the same work, p c =
+// p (mb - c) + v mb, in whole blocks of 16 columns and at least half.
+Index policy_share_columns(Index mb, Index policy_params, Index value_params);
 
 UpdateWorkspace make_update_workspace(const RunSpec& spec, const TrainState& state, int ranks);
 
