@@ -11,6 +11,7 @@
 #include <utility>
 #include <vector>
 
+#include "agglomeration.hpp"
 #include "posa/core/error.hpp"
 #include "posa/core/number_text.hpp"
 #include "posa/core/rng.hpp"
@@ -105,58 +106,11 @@ Partition split_greedy(const MatrixD& g, int k) {
   return Partition::from_labels(uf.labels());
 }
 
-// The state of an average-linkage agglomeration (UPGMA) of g's dims.
-// between(a, b): total weight between groups a and b (indexed by their
-// first member); merging b into a adds rows, so each merge is O(m).
-struct Agglomeration {
-  MatrixD between;
-  std::vector<double> size;
-  std::vector<bool> alive;
-  std::vector<int> label;  // each dim's group
-
-  explicit Agglomeration(const MatrixD& g)
-      : between(g),
-        size(static_cast<size_t>(g.rows()), 1.0),
-        alive(static_cast<size_t>(g.rows()), true),
-        label(static_cast<size_t>(g.rows())) {
-    std::iota(label.begin(), label.end(), 0);
-  }
-
-  struct Pair {
-    int a = -1, b = -1;
-    double mean = -1.0;  // mean weight between the two groups
-  };
-  // The pair of groups with the largest mean weight between them.
-  [[nodiscard]] Pair closest() const {
-    const int m = static_cast<int>(between.rows());
-    Pair best;
-    for (int a = 0; a < m; ++a) {
-      if (!alive[static_cast<size_t>(a)]) continue;
-      for (int b = a + 1; b < m; ++b) {
-        if (!alive[static_cast<size_t>(b)]) continue;
-        const double mean =
-            between(a, b) / (size[static_cast<size_t>(a)] * size[static_cast<size_t>(b)]);
-        if (mean > best.mean) best = {a, b, mean};
-      }
-    }
-    return best;
-  }
-  void merge(const Pair& p) {
-    between.row(p.a) += between.row(p.b);
-    between.col(p.a) += between.col(p.b);
-    between(p.a, p.a) = 0.0;
-    size[static_cast<size_t>(p.a)] += size[static_cast<size_t>(p.b)];
-    alive[static_cast<size_t>(p.b)] = false;
-    for (int& l : label)
-      if (l == p.b) l = p.a;
-  }
-};
-
 // Merges the closest groups until k remain. Returns each dim's group label.
 std::vector<int> agglomerate(const MatrixD& g, int k) {
-  Agglomeration groups(g);
+  detail::Agglomeration groups(g);
   for (int n = static_cast<int>(g.rows()); n > k; --n) groups.merge(groups.closest());
-  return groups.label;
+  return groups.labels();
 }
 
 Partition split_average(const MatrixD& g, int k) {
@@ -420,11 +374,11 @@ int auto_k_linkage(const MatrixD& g, double tau) {
   const int m = static_cast<int>(g.rows());
   // The merges are replayed in agglomerate()'s order, so that the groups
   // left after the accepted ones are split(g, K, kAverageLinkage).
-  Agglomeration agg(g);
-  std::vector<double> cross;
+  detail::Agglomeration agg(g);
+  detail::CrossWeights cross(g);
   int k = m;
   for (int groups = m; groups > 1; --groups) {
-    const Agglomeration::Pair best = agg.closest();
+    const detail::Agglomeration::Pair best = agg.closest();
     // The noise floor is the median of the weights between the groups
     // after the merge, not of all pairs: once a block has formed its
     // in-block pairs no longer count, so the floor is a cross-block weight
@@ -434,18 +388,10 @@ int auto_k_linkage(const MatrixD& g, double tau) {
     // judged against a floor that still holds in-block pairs. The final
     // merge leaves no pairs between groups and is judged against the two
     // groups it joins.
-    const auto floor_between = [&] {
-      cross.clear();
-      for (int i = 0; i < m; ++i)
-        for (int j = i + 1; j < m; ++j)
-          if (agg.label[static_cast<size_t>(i)] != agg.label[static_cast<size_t>(j)])
-            cross.push_back(g(i, j));
-      std::sort(cross.begin(), cross.end());
-      return quantile_of_sorted(cross, 0.5);
-    };
-    const double last_floor = groups == 2 ? floor_between() : 0.0;
+    const double last_floor = groups == 2 ? cross.median() : 0.0;
+    cross.remove_between(agg.members(best.a), agg.members(best.b));
     agg.merge(best);
-    const double noise = groups == 2 ? last_floor : floor_between();
+    const double noise = groups == 2 ? last_floor : cross.median();
     if (best.mean > tau * noise) k = groups - 1;
   }
   return k;
