@@ -208,6 +208,47 @@ TEST(CriticForward, MatchesTheTermByTermDefinition) {
   }
 }
 
+// The Rao-Blackwell block values in closed form against one forward pass
+// per block with that block's dims set to the mean, for partitions of one
+// block, of singletons and of uneven blocks, through a deep net of one and
+// of two hidden layers.
+TEST(CriticBlockValues, AreForwardPassesWithTheBlockAtTheMean) {
+  using Blocks = std::vector<std::vector<int>>;
+  for (Activation act_fn : {Activation::kTanh, Activation::kRelu})
+    for (const std::vector<Index>& deep : {std::vector<Index>{7}, std::vector<Index>{7, 5}})
+      for (const auto& [m, k] : std::vector<std::pair<Index, Index>>{{1, 1}, {3, 2}, {7, 4}}) {
+        WideDeepConfig config = small_config(m, k, act_fn);
+        config.deep_hidden = deep;
+        const CriticD critic(config);
+        Rng rng(30 + static_cast<std::uint64_t>(m));
+        const VectorD p = random_params(critic, rng);
+        const MatrixD obs = random_matrix(4, 9, rng);
+        const MatrixD act = random_matrix(m, 9, rng, 1.5);
+        const MatrixD mean = random_matrix(m, 9, rng);
+        std::vector<Blocks> partitions{{{}}, {}};
+        for (int i = 0; i < m; ++i) {
+          partitions[0][0].push_back(i);
+          partitions[1].push_back({i});
+        }
+        if (m == 7) partitions.push_back({{0, 5}, {1, 2, 3}, {4}, {6}});
+        for (const Blocks& blocks : partitions) {
+          CriticD::Cache cache, plain;
+          MatrixD out;
+          critic.block_mean_values(p.data(), obs, act, mean, blocks, cache, out);
+          ASSERT_EQ(out.rows(), static_cast<Index>(blocks.size()));
+          ASSERT_EQ(out.cols(), 9);
+          for (size_t j = 0; j < blocks.size(); ++j) {
+            MatrixD moved = act;
+            for (int i : blocks[j]) moved.row(i) = mean.row(i);
+            const RowD q = critic.forward(p.data(), obs, moved, plain);
+            const double scale = std::max(1.0, q.cwiseAbs().maxCoeff());
+            EXPECT_LT((out.row(static_cast<Index>(j)) - q).cwiseAbs().maxCoeff(), 1e-12 * scale)
+                << "m " << m << ", block " << j << ", deep layers " << deep.size();
+          }
+        }
+      }
+}
+
 TEST(CriticForward, CacheReusedAcrossBatchSizesGivesFreshResults) {
   const CriticD critic(small_config(3, 2, Activation::kTanh));
   Rng rng(2);

@@ -295,6 +295,31 @@ TEST(Mlp, FloatAgreesWithDouble) {
   }
 }
 
+// From the first layer's pre-activation, as a caller forms it: the same
+// output as the whole forward pass, for a single affine layer too.
+TEST(Mlp, ForwardFromThePreActivationIsTheForwardPass) {
+  for (const std::vector<Index>& hidden :
+       {std::vector<Index>{}, std::vector<Index>{7}, std::vector<Index>{7, 6}})
+    for (Activation a : {Activation::kTanh, Activation::kRelu}) {
+      const MlpD net(5, hidden, 3, a);
+      Rng rng(17);
+      const VectorD p = random_params(net, rng);
+      const MatrixD x = random_matrix(5, 4, rng);
+      MlpD::Cache cache, from_pre;
+      const MatrixD out = net.forward(p.data(), x, cache);
+      MatrixD pre = net.weight(p.data(), 0) * x;
+      pre.colwise() += net.bias(p.data(), 0);
+      EXPECT_LT(
+          (net.forward_from_pre_activation(p.data(), pre, from_pre) - out).cwiseAbs().maxCoeff(),
+          1e-14)
+          << hidden.size() << " hidden layers";
+    }
+  const MlpD net(5, {7}, 3);
+  const VectorD p = VectorD::Zero(net.num_params());
+  MlpD::Cache cache;
+  EXPECT_THROW(net.forward_from_pre_activation(p.data(), MatrixD::Zero(6, 2), cache), Error);
+}
+
 TEST(Mlp, ForwardRejectsWrongInputRows) {
   const MlpD net(5, {7}, 3);
   const VectorD p = VectorD::Zero(net.num_params());

@@ -148,6 +148,65 @@ const typename WideDeepCriticT<T>::RowVec& WideDeepCriticT<T>::forward(
 }
 
 template <class T>
+void WideDeepCriticT<T>::block_mean_values(const T* params, const Eigen::Ref<const Mat>& obs,
+                                           const Eigen::Ref<const Mat>& act,
+                                           const Eigen::Ref<const Mat>& mean,
+                                           const std::vector<std::vector<int>>& blocks, Cache& c,
+                                           Mat& out) const {
+  const Index n = obs_dim(), m = act_dim(), k = n_fm(), batch = obs.cols();
+  POSA_REQUIRE(obs.rows() == n && act.rows() == m && mean.rows() == m && act.cols() == batch &&
+                   mean.cols() == batch,
+               "critic block values: observations, actions and means disagree in size");
+  const T beta1 = params[num_params() - 2];
+  const T beta2 = params[num_params() - 1];
+  const T* deep_params = params + state_net_.num_params();
+  const Mat& heads = state_net_.forward(params, obs, c.state_net);
+  const auto a = act.array();
+  // The batch's own terms of the wide part.
+  c.linear = (heads.middleRows(1, m).array() * a).colwise().sum();
+  c.diagonal = T(0.5) * (heads.middleRows(1 + m, m).array() * a.square()).colwise().sum();
+  c.vta.resize(k, batch);
+  c.vta_sq.resize(k, batch);
+  for (Index f = 0; f < k; ++f) {
+    const auto va = heads.middleRows(1 + 2 * m + f * m, m).array() * a;
+    c.vta.row(f) = va.colwise().sum();
+    c.vta_sq.row(f) = va.square().colwise().sum();
+  }
+  // The deep net's first pre-activation on [s; a].
+  const auto w_first = deep_net_.weight(deep_params, 0);
+  c.deep_pre.noalias() = w_first.leftCols(n) * obs;
+  c.deep_pre.noalias() += w_first.rightCols(m) * act;
+  c.deep_pre.colwise() += deep_net_.bias(deep_params, 0);
+  out.resize(static_cast<Index>(blocks.size()), batch);
+  for (size_t j = 0; j < blocks.size(); ++j) {
+    c.block_linear = c.linear;
+    c.block_diagonal = c.diagonal;
+    c.block_vta = c.vta;
+    c.block_sq = c.vta_sq;
+    c.block_pre = c.deep_pre;
+    for (int i : blocks[j]) {
+      // Dim i moves from a_i to mean_i: delta and the change of its square.
+      c.block_change = mean.row(i) - act.row(i);
+      const auto delta = c.block_change.array();
+      const auto squares = mean.row(i).array().square() - act.row(i).array().square();
+      c.block_linear.array() += heads.row(1 + i).array() * delta;
+      c.block_diagonal.array() += T(0.5) * heads.row(1 + m + i).array() * squares;
+      for (Index f = 0; f < k; ++f) {
+        const auto v = heads.row(1 + 2 * m + f * m + i).array();
+        c.block_vta.row(f).array() += v * delta;
+        c.block_sq.row(f).array() += v.square() * squares;
+      }
+      c.block_pre.noalias() += w_first.col(n + i) * c.block_change;
+    }
+    c.block_fm = T(0.5) * (c.block_vta.array().square() - c.block_sq.array()).colwise().sum();
+    const Mat& deep = deep_net_.forward_from_pre_activation(deep_params, c.block_pre, c.block_net);
+    out.row(static_cast<Index>(j)) =
+        beta1 * (heads.row(0) + c.block_linear + c.block_diagonal + c.block_fm) +
+        beta2 * deep.row(0);
+  }
+}
+
+template <class T>
 void WideDeepCriticT<T>::backward(const T* params, const Eigen::Ref<const Mat>& obs,
                                   const Eigen::Ref<const Mat>& act, Cache& cache,
                                   const Eigen::Ref<const RowVec>& grad_q, T* grad_params,

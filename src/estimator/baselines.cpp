@@ -14,6 +14,26 @@ void CriticActionValue::action_gradient(const Eigen::Ref<const Matrix>& obs,
   critic_.action_gradient(params_.data(), obs, act, cache_, grad);
 }
 
+void ActionValue::block_mean_values(const Eigen::Ref<const Matrix>& obs,
+                                    const Eigen::Ref<const Matrix>& act,
+                                    const Eigen::Ref<const Matrix>& mean,
+                                    const Partition& partition, Matrix& out) {
+  out.resize(partition.num_blocks(), act.cols());
+  for (int j = 0; j < partition.num_blocks(); ++j) {
+    block_act_ = act;
+    for (int d : partition.block(j)) block_act_.row(d) = mean.row(d);
+    value(obs, block_act_, block_q_);
+    out.row(j) = block_q_;
+  }
+}
+
+void CriticActionValue::block_mean_values(const Eigen::Ref<const Matrix>& obs,
+                                          const Eigen::Ref<const Matrix>& act,
+                                          const Eigen::Ref<const Matrix>& mean,
+                                          const Partition& partition, Matrix& out) {
+  critic_.block_mean_values(params_.data(), obs, act, mean, partition.blocks(), cache_, out);
+}
+
 constexpr NamedValue<HessianStatistic> kStatistics[] = {
     {HessianStatistic::kAbsOfMean, "abs-of-mean"}, {HessianStatistic::kMeanOfAbs, "mean-of-abs"}};
 POSA_DEFINE_ENUM_NAMES(HessianStatistic, kStatistics, "Hessian statistic", parse_hessian_statistic,
@@ -97,6 +117,15 @@ void PolicyUnitsActionValue::hessian_statistic(const Eigen::Ref<const Matrix>& o
   inner_.hessian_statistic(obs, z_, h);
 }
 
+void PolicyUnitsActionValue::block_mean_values(const Eigen::Ref<const Matrix>& obs,
+                                               const Eigen::Ref<const Matrix>& act,
+                                               const Eigen::Ref<const Matrix>& mean,
+                                               const Partition& partition, Matrix& out) {
+  to_z(act);
+  to_policy_units(mean, *mean_, std_, z_mean_);
+  inner_.block_mean_values(obs, z_, z_mean_, partition, out);
+}
+
 void compute_baselines(ActionValue& critic, Baseline kind, const Partition& partition,
                        const Eigen::Ref<const Matrix>& obs, const Eigen::Ref<const Matrix>& act,
                        const Eigen::Ref<const Matrix>& mean_old, Matrix& baselines,
@@ -112,13 +141,7 @@ void compute_baselines(ActionValue& critic, Baseline kind, const Partition& part
       baselines.setZero();
       return;
     case Baseline::kRb:
-      ws.act_mod.resize(m, batch);
-      for (int j = 0; j < k; ++j) {
-        ws.act_mod = act;
-        for (int d : partition.block(j)) ws.act_mod.row(d) = mean_old.row(d);
-        critic.value(obs, ws.act_mod, ws.q);
-        baselines.row(j) = ws.q;
-      }
+      critic.block_mean_values(obs, act, mean_old, partition, baselines);
       return;
     case Baseline::kStein:
       POSA_REQUIRE(action_grad != nullptr,

@@ -62,18 +62,44 @@ const typename MlpT<T>::Mat& MlpT<T>::forward(const T* params, const Eigen::Ref<
                                               Cache& cache) const {
   POSA_REQUIRE(x.rows() == input_size(), "network input has " + std::to_string(x.rows()) +
                                              " rows, expected " + std::to_string(input_size()));
+  prepare(cache);
+  Mat& h = cache.out[0];
+  h.resize(sizes_[1], x.cols());
+  h.noalias() = weight(params, 0) * x;
+  h.colwise() += bias(params, 0);
+  return forward_rest(params, cache);
+}
+
+template <class T>
+const typename MlpT<T>::Mat& MlpT<T>::forward_from_pre_activation(const T* params,
+                                                                  const Eigen::Ref<const Mat>& pre,
+                                                                  Cache& cache) const {
+  POSA_REQUIRE(pre.rows() == sizes_[1], "first-layer pre-activation has " +
+                                            std::to_string(pre.rows()) + " rows, expected " +
+                                            std::to_string(sizes_[1]));
+  prepare(cache);
+  cache.out[0] = pre;
+  return forward_rest(params, cache);
+}
+
+template <class T>
+void MlpT<T>::prepare(Cache& cache) const {
   const auto layers = static_cast<size_t>(num_layers());
   cache.out.resize(layers);
   cache.delta.resize(layers);
+}
+
+template <class T>
+const typename MlpT<T>::Mat& MlpT<T>::forward_rest(const T* params, Cache& cache) const {
+  const auto layers = static_cast<size_t>(num_layers());
+  const Index batch = cache.out[0].cols();
   for (size_t l = 0; l < layers; ++l) {
     Mat& h = cache.out[l];
-    h.resize(sizes_[l + 1], x.cols());
-    if (l == 0) {
-      h.noalias() = weight(params, 0) * x;
-    } else {
+    if (l > 0) {
+      h.resize(sizes_[l + 1], batch);
       h.noalias() = weight(params, static_cast<Index>(l)) * cache.out[l - 1];
+      h.colwise() += bias(params, static_cast<Index>(l));
     }
-    h.colwise() += bias(params, static_cast<Index>(l));
     if (l + 1 < layers) {
       if (activation_ == Activation::kTanh) {
         h.array() = h.array().tanh();

@@ -58,6 +58,13 @@ class WideDeepCriticT {
     RowVec wide_scale;                           // beta_1 grad_q, scratch for backward
     RowVec ones;                                 // grad_q of action_gradient
     Vec deep_param_scratch;  // the deep net's unwanted parameter gradient when none is asked for
+    // block_mean_values' scratch: the batch's own terms, then one block's.
+    Mat deep_pre, block_pre;  // the deep net's first pre-activation, deep_hidden[0] x batch
+    Mat vta_sq;               // sum_i (V_if a_i)^2 per sample, n_fm x batch
+    RowVec linear, diagonal;  // w1^T a and 1/2 sum_i d_i a_i^2
+    RowVec block_linear, block_diagonal, block_fm, block_change;
+    Mat block_vta, block_sq;  // n_fm x batch
+    typename nn::MlpT<T>::Cache block_net;
   };
 
   explicit WideDeepCriticT(const WideDeepConfig& config);
@@ -88,6 +95,16 @@ class WideDeepCriticT {
   void action_gradient(const T* params, const Eigen::Ref<const Mat>& obs,
                        const Eigen::Ref<const Mat>& act, Cache& cache, Mat& grad_action) const;
 
+  // Q(s, a') for every block B_j of `blocks` (K x batch, row j), a' = a
+  // with the dims of B_j set to mean's: the Rao-Blackwell baselines. The
+  // state network runs once; the wide part and the factorization machine
+  // change in closed form with a block's dims, and the deep net's first
+  // layer by its columns for those dims, so only the deep net's upper
+  // layers run once per block: O(m (h + n_fm) + K h^2) per sample instead
+  // of K forward passes.
+  void block_mean_values(const T* params, const Eigen::Ref<const Mat>& obs,
+                         const Eigen::Ref<const Mat>& act, const Eigen::Ref<const Mat>& mean,
+                         const std::vector<std::vector<int>>& blocks, Cache& cache, Mat& out) const;
   // beta_1 V(s) V(s)^T for column b of the last forward in cache (act_dim x act_dim):
   // the wide part's off-diagonal action Hessian at that state.
   void interaction(const T* params, const Cache& cache, Index b, Mat& out) const;

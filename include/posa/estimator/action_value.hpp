@@ -12,6 +12,7 @@
 #include "posa/core/enum_names.hpp"
 #include "posa/core/types.hpp"
 #include "posa/critic/wide_deep.hpp"
+#include "posa/partition/partition.hpp"
 
 namespace posa::estimator {
 
@@ -30,6 +31,17 @@ class ActionValue {
   // Mean over the batch of |offdiag(d^2 Q / da^2)| (act_dim x act_dim, zero diagonal).
   virtual void hessian_statistic(const Eigen::Ref<const Matrix>& obs,
                                  const Eigen::Ref<const Matrix>& act, MatrixD& h) = 0;
+  // Q(s, a') for every block B_k of the partition (K x B, row k), a' = a
+  // with the dims of B_k set to mean's (act_dim x B): the Rao-Blackwell
+  // baselines. By default one value() per block; a critic may do better.
+  virtual void block_mean_values(const Eigen::Ref<const Matrix>& obs,
+                                 const Eigen::Ref<const Matrix>& act,
+                                 const Eigen::Ref<const Matrix>& mean, const Partition& partition,
+                                 Matrix& out);
+
+ private:
+  Matrix block_act_;  // the default block_mean_values' a'
+  RowVector block_q_;
 };
 
 // How the per-state interaction matrices V(s) V(s)^T become one statistic.
@@ -62,6 +74,10 @@ class CriticActionValue final : public ActionValue {
                        Matrix& grad) override;
   void hessian_statistic(const Eigen::Ref<const Matrix>& obs, const Eigen::Ref<const Matrix>& act,
                          MatrixD& h) override;
+  // The critic's closed-form block values (WideDeepCritic::block_mean_values).
+  void block_mean_values(const Eigen::Ref<const Matrix>& obs, const Eigen::Ref<const Matrix>& act,
+                         const Eigen::Ref<const Matrix>& mean, const Partition& partition,
+                         Matrix& out) override;
   // The same statistic over the batches of all workers: `average` replaces
   // this worker's batch mean (of V V^T or of |V V^T|) by the mean over the
   // workers before the absolute value is taken.
@@ -125,6 +141,10 @@ class PolicyUnitsActionValue final : public ActionValue {
   // The inner critic's statistic: already in policy units.
   void hessian_statistic(const Eigen::Ref<const Matrix>& obs, const Eigen::Ref<const Matrix>& act,
                          MatrixD& h) override;
+  // The inner critic's block values at z and at the means in z.
+  void block_mean_values(const Eigen::Ref<const Matrix>& obs, const Eigen::Ref<const Matrix>& act,
+                         const Eigen::Ref<const Matrix>& mean, const Partition& partition,
+                         Matrix& out) override;
 
  private:
   void to_z(const Eigen::Ref<const Matrix>& act);  // into z_
@@ -132,7 +152,7 @@ class PolicyUnitsActionValue final : public ActionValue {
   ActionValue& inner_;
   const Matrix* mean_ = nullptr;
   Vector std_;
-  Matrix z_;
+  Matrix z_, z_mean_;
 };
 
 // z = (act - mean) / std, dim by dim (act and mean act_dim x B, std act_dim).

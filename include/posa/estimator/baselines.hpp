@@ -12,7 +12,6 @@
 namespace posa::estimator {
 
 struct BaselineWorkspace {
-  Matrix act_mod;
   RowVector q;
 };
 

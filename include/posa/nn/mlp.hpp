@@ -72,6 +72,12 @@ class MlpT {
   // lives in `cache` until the next forward with that cache.
   const Mat& forward(const T* params, const Eigen::Ref<const Mat>& x, Cache& cache) const;
 
+  // The forward pass from the first layer's pre-activation `pre` (W_0 x +
+  // b_0, sizes[1] x batch), for a caller that changed some inputs and
+  // updated the pre-activation by their columns of W_0 alone. Returns the
+  // output, as forward(). backward() does not apply to it.
+  const Mat& forward_from_pre_activation(const T* params, const Eigen::Ref<const Mat>& pre,
+                                         Cache& cache) const;
   // Backward pass for the forward pass recorded in `cache` on input `x`.
   // `grad_out` is dLoss/dOutput (output_size x batch). Parameter gradients
   // are ADDED to `grad_params` (num_params() values). If `grad_input` is not
@@ -85,6 +91,11 @@ class MlpT {
   void load(io::ByteReader& in, T* params) const;
 
  private:
+  void prepare(Cache& cache) const;
+  // Layers from the first one's activation on; cache.out[0] holds its
+  // pre-activation.
+  const Mat& forward_rest(const T* params, Cache& cache) const;
+
   std::vector<Index> sizes_;
   std::vector<Index> offsets_;
   Activation activation_;
