@@ -23,6 +23,7 @@
 #include <memory>
 #include <vector>
 
+#include "normal_matrix.hpp"
 #include "posa/core/rng.hpp"
 #include "posa/critic/wide_deep.hpp"
 #include "posa/estimator/action_value.hpp"
@@ -42,12 +43,7 @@ using posa::Rng;
 using posa::Scalar;
 using posa::Vector;
 
-Matrix normal_matrix(Index rows, Index cols, Rng& rng) {
-  Matrix out(rows, cols);
-  for (Index j = 0; j < cols; ++j)
-    for (Index i = 0; i < rows; ++i) out(i, j) = static_cast<Scalar>(rng.normal());
-  return out;
-}
+using posa::bench::normal_matrix;
 
 // K contiguous blocks of the m dims (the first m % K one dim larger).
 Partition blocks(int m, int k) {

@@ -12,6 +12,7 @@
 
 #include <memory>
 
+#include "normal_matrix.hpp"
 #include "posa/core/rng.hpp"
 #include "posa/core/thread_pool.hpp"
 #include "posa/critic/wide_deep.hpp"
@@ -31,12 +32,7 @@ using posa::Rng;
 using posa::Scalar;
 using posa::Vector;
 
-Matrix normal_matrix(Index rows, Index cols, Rng& rng) {
-  Matrix m(rows, cols);
-  for (Index j = 0; j < cols; ++j)
-    for (Index i = 0; i < rows; ++i) m(i, j) = static_cast<Scalar>(rng.normal());
-  return m;
-}
+using posa::bench::normal_matrix;
 
 // Arguments: obs, act, threads (0: no pool).
 void BM_CriticFitEpoch(benchmark::State& state) {
