@@ -633,6 +633,27 @@ TEST(CriticInteraction, AccumulatesAbsoluteOffDiagonalOverTheBatch) {
   expect_error([&] { critic.accumulate_abs_interaction(cache, wrong); }, {"4x5, expected 5x5"});
 }
 
+TEST(CriticInteraction, AccumulatedSumIsBeta1TimesTheSumOfVVt) {
+  // 150 samples: two full chunks of the matrix products and a partial one.
+  const CriticD critic(small_config(5, 3, Activation::kTanh));
+  Rng rng(15);
+  const VectorD p = random_params(critic, rng);
+  const MatrixD obs = random_matrix(4, 150, rng), act = random_matrix(5, 150, rng);
+  const Reference ref = reference(critic, p, obs, act);
+  CriticD::Cache cache;
+  critic.forward(p.data(), obs, act, cache);
+  const MatrixD half = random_matrix(5, 5, rng);
+  const MatrixD start = half + half.transpose();
+  MatrixD sum = start, chunk;
+  critic.accumulate_interaction(p.data(), cache, sum, chunk);
+  MatrixD expected = start;
+  for (const MatrixD& vvt : ref.vvt) expected += p[critic.num_params() - 2] * vvt;
+  EXPECT_LT((sum - expected).cwiseAbs().maxCoeff(), 1e-12 * expected.cwiseAbs().maxCoeff());
+  MatrixD wrong = MatrixD::Zero(5, 4);
+  expect_error([&] { critic.accumulate_interaction(p.data(), cache, wrong, chunk); },
+               {"5x4, expected 5x5"});
+}
+
 // --- serialisation -----------------------------------------------------------
 
 template <class T>

@@ -347,6 +347,24 @@ TEST(GaussianPolicyTest, SampleIsMeanPlusFactorTimesXi) {
   EXPECT_LT((ws.z - xi).cwiseAbs().maxCoeff(), 1e-10);
 }
 
+TEST(GaussianPolicyTest, AddFactorTimesIsTheDenseFactorProduct) {
+  // Non-contiguous blocks, one of 17 dims, and the diagonal factor: the
+  // block-by-block product against the m x m factor times xi.
+  for (const Covariance cov : {Covariance::kBlock, Covariance::kDiag}) {
+    SCOPED_TRACE(posa::policy::covariance_name(cov));
+    Policy p = make_policy(3, 20, cov, "0,1,2,4,5,6,7,8,9,10,11,13,14,15,16,18,19|3,12|17", 44);
+    Rng rng(45);
+    const MatrixD xi = random_matrix(20, 6, rng);
+    const MatrixD start = random_matrix(20, 6, rng);
+    MatrixD out = start;
+    Policy::Workspace ws;
+    p.add_factor_times(xi, out, ws);
+    EXPECT_LT((out - (start + p.factor() * xi)).cwiseAbs().maxCoeff(), 1e-12);
+    MatrixD wrong(19, 6);
+    expect_error([&] { p.add_factor_times(xi, wrong, ws); }, {"act_dim x batch"});
+  }
+}
+
 TEST(GaussianPolicyTest, SamplingIsDeterministicPerSeed) {
   Policy p = make_policy(3, 4, Covariance::kBlock, "0,2|1,3", 51);
   Rng rng(52);
@@ -553,13 +571,20 @@ struct GradCase {
   Covariance cov;
   std::string partition;
   Index batch;
+  Index m = 7;
 };
 
 const std::vector<GradCase>& gradient_cases() {
   static const std::vector<GradCase> cases = {
-      {Covariance::kBlock, "0,5,6|1,3|2,4", 1}, {Covariance::kBlock, "0,5,6|1,3|2,4", 5},
-      {Covariance::kDiag, "0,5,6|1,3|2,4", 1},  {Covariance::kDiag, "0,5,6|1,3|2,4", 5},
-      {Covariance::kBlock, "0,1,2,3,4,5,6", 3}, {Covariance::kBlock, "0,6|1,5|2,4|3", 4},
+      {Covariance::kBlock, "0,5,6|1,3|2,4", 1},
+      {Covariance::kBlock, "0,5,6|1,3|2,4", 5},
+      {Covariance::kDiag, "0,5,6|1,3|2,4", 1},
+      {Covariance::kDiag, "0,5,6|1,3|2,4", 5},
+      {Covariance::kBlock, "0,1,2,3,4,5,6", 3},
+      {Covariance::kBlock, "0,6|1,5|2,4|3", 4},
+      // A block of 17 dims, past the size from which the factor's gradient
+      // comes from one matrix product instead of row dot products.
+      {Covariance::kBlock, "0,1,2,4,5,6,7,8,9,10,11,13,14,15,16,18,19|3,12|17", 3, 20},
   };
   return cases;
 }
@@ -570,13 +595,13 @@ void run_gradient_cases(Path path) {
   for (const GradCase& gc : gradient_cases()) {
     SCOPED_TRACE(std::string(posa::policy::covariance_name(gc.cov)) + " " + gc.partition +
                  " batch " + std::to_string(gc.batch));
-    const Policy p = make_policy(3, 7, gc.cov, gc.partition, 201);
+    const Policy p = make_policy(3, gc.m, gc.cov, gc.partition, 201);
     Rng rng(202);
     const MatrixD obs = random_matrix(3, gc.batch, rng);
-    const MatrixD action = manual_mean(p, obs) + random_matrix(7, gc.batch, rng);
+    const MatrixD action = manual_mean(p, obs) + random_matrix(gc.m, gc.batch, rng);
     const MatrixD g = random_matrix(p.partition().num_blocks(), gc.batch, rng);
-    const MatrixD r = random_matrix(7, gc.batch, rng);
-    const MatrixD xi = random_matrix(7, gc.batch, rng);
+    const MatrixD r = random_matrix(gc.m, gc.batch, rng);
+    const MatrixD xi = random_matrix(gc.m, gc.batch, rng);
     Objective obj;
     obj.obs = &obs;
     if (path == Path::kLogProb || path == Path::kAll) {
@@ -602,7 +627,7 @@ void run_gradient_cases(Path path) {
       const VectorD diff = with_h - without_h;
       const Index net = p.mean_network().num_params();
       for (Index i = 0; i < p.num_params(); ++i) {
-        const bool diagonal = i >= net && (i - net) % 7 == (i - net) / 7;
+        const bool diagonal = i >= net && (i - net) % gc.m == (i - net) / gc.m;
         EXPECT_NEAR(diff[i], diagonal ? -0.7 : 0.0, 1e-12) << i;
       }
     }

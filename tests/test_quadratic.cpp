@@ -337,6 +337,41 @@ TEST(QuadraticTask, RewardIsTheScaledQuadraticForm) {
   EXPECT_NEAR(task.reward(s, target), 0.0, 1e-14);
 }
 
+TEST(QuadraticTask, BlockwiseRewardIsTheDenseQuadraticForm) {
+  // Without coupling the reward runs over H's blocks; it must equal the
+  // dense form with the whole H, for the normal and the zero-state task.
+  for (const char* state : {"normal", "zero"}) {
+    SCOPED_TRACE(state);
+    const QuadraticTask task(spec_of("Quadratic-m40-k8", {{"state", state}}));
+    Rng rng(8);
+    const VectorD s = task.spec().zero_state ? VectorD::Zero(40) : normal_vector(40, rng);
+    const VectorD a = normal_vector(40, rng);
+    const VectorD diff = a - task.target_map() * s;
+    const double expected = -diff.dot(task.hessian() * diff) / 40.0;
+    EXPECT_NEAR(task.reward(s, a), expected, 1e-12 * std::abs(expected));
+  }
+}
+
+TEST(QuadraticTask, EnvironmentsOfOneSpecShareOneTask) {
+  const QuadraticEnv a(spec_of("Quadratic-m20-k4"));
+  const QuadraticEnv b(spec_of("Quadratic-m20-k4"));
+  const QuadraticEnv other_seed(spec_of("Quadratic-m20-k4", {{"seed", "1"}}));
+  const QuadraticEnv other_horizon(spec_of("Quadratic-m20-k4", {{"horizon", "7"}}));
+  EXPECT_EQ(&a.task(), &b.task());
+  EXPECT_NE(&a.task(), &other_seed.task());
+  EXPECT_NE(&a.task(), &other_horizon.task());
+  EXPECT_EQ(other_horizon.horizon(), 7);
+  EXPECT_EQ(a.task().hessian(), other_horizon.task().hessian());
+  // Once no environment holds it, the next one draws the same task anew.
+  const MatrixD w = a.task().target_map();
+  const auto* before = &a.task();
+  {
+    const QuadraticEnv c(spec_of("Quadratic-m30-k3"));
+    EXPECT_NE(&c.task(), before);
+  }
+  EXPECT_EQ(QuadraticEnv(spec_of("Quadratic-m20-k4")).task().target_map(), w);
+}
+
 // ---------------------------------------------------------------------------
 // Closed form
 

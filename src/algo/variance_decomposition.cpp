@@ -463,8 +463,8 @@ struct StateResults {
 struct StateScratch {
   std::vector<std::uint8_t> saved;
   MatrixD raw_batch;  // obs_dim x A T
-  Matrix obs_rep, act, xi, mean, act1, obs_batch, act_batch, xi_batch, factor, logp1, ones, adv1,
-      xi_col, qgrad1, baselines, qgrad;
+  Matrix obs_rep, act, xi, mean, act1, obs_batch, act_batch, xi_batch, logp1, ones, adv1, xi_col,
+      qgrad1, baselines, qgrad;
   // time_input: the state's time left, the critic's [obs; tau] replicated,
   // and the value network's input for the continuations.
   Scalar tau = 1;
@@ -537,7 +537,7 @@ void continue_from_state(const Setup& s, Worker& w, int i, StateScratch& sc) {
       for (Index d = 0; d < m; ++d)
         sc.xi_batch(d, c) = static_cast<Scalar>(sc.noise[static_cast<size_t>(c)].normal());
     sc.act_batch = sc.batch_ws.mean;
-    sc.act_batch.noalias() += sc.factor * sc.xi_batch;
+    s.policy.add_factor_times(sc.xi_batch, sc.act_batch, sc.batch_ws);
   }
 }
 
@@ -675,7 +675,6 @@ StateScratch make_scratch(const Setup& s) {
   sc.raw_batch.setZero(s.policy.obs_dim(), n);
   sc.act_batch.resize(s.policy.act_dim(), n);
   sc.xi_batch.resize(s.policy.act_dim(), n);
-  s.policy.factor(sc.factor);
   sc.noise.resize(static_cast<size_t>(n));
   sc.alive.resize(static_cast<size_t>(n));
   sc.dones.resize(static_cast<size_t>(n));

@@ -1,5 +1,6 @@
 #include "posa/critic/wide_deep.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <numbers>
@@ -300,6 +301,34 @@ void WideDeepCriticT<T>::interaction(const T* params, const Cache& cache, Index 
   out.resize(m, m);
   out.noalias() = v * v.transpose();
   out *= params[num_params() - 2];
+}
+
+template <class T>
+void WideDeepCriticT<T>::accumulate_interaction(const T* params, const Cache& cache, MatrixD& sum,
+                                                MatrixD& chunk) const {
+  POSA_REQUIRE(!cache.state_net.out.empty(),
+               "critic interaction statistic needs a forward pass first");
+  const Index m = act_dim(), k = n_fm();
+  POSA_REQUIRE(sum.rows() == m && sum.cols() == m, "critic interaction sum is " +
+                                                       std::to_string(sum.rows()) + "x" +
+                                                       std::to_string(sum.cols()) + ", expected " +
+                                                       std::to_string(m) + "x" + std::to_string(m));
+  const Mat& heads = cache.state_net.out.back();
+  // 64 samples of n_fm = 4 give products of rank 256, deep enough for the
+  // matrix-product kernel, with 2 MB of scratch at m = 1000.
+  constexpr Index kChunk = 64;
+  const double beta1 = static_cast<double>(params[num_params() - 2]);
+  for (Index first = 0; first < heads.cols(); first += kChunk) {
+    const Index count = std::min(kChunk, heads.cols() - first);
+    chunk.resize(m, count * k);
+    for (Index b = 0; b < count; ++b)
+      chunk.middleCols(b * k, k) =
+          Eigen::Map<const Mat>(heads.col(first + b).data() + 1 + 2 * m, m, k)
+              .template cast<double>();
+    sum.template selfadjointView<Eigen::Lower>().rankUpdate(chunk, beta1);
+  }
+  for (Index j = 1; j < m; ++j)
+    for (Index i = 0; i < j; ++i) sum(i, j) = sum(j, i);
 }
 
 template <class T>

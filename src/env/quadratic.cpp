@@ -5,9 +5,12 @@
 #include <charconv>
 #include <cmath>
 #include <limits>
+#include <map>
+#include <mutex>
 #include <numeric>
 #include <string>
 #include <system_error>
+#include <tuple>
 #include <utility>
 #include <vector>
 
@@ -209,6 +212,7 @@ QuadraticTask::QuadraticTask(const QuadraticSpec& spec)
     for (Index j = 0; j < d; ++j)
       for (Index i = 0; i < d; ++i)
         h_(dims[static_cast<size_t>(i)], dims[static_cast<size_t>(j)]) = hk(i, j);
+    if (spec_.coupling == 0.0) block_h_.push_back(std::move(hk));
   }
   if (spec_.coupling > 0.0) {
     Rng coupling_rng(spec_.task_seed, kCouplingStream);
@@ -251,9 +255,37 @@ double QuadraticTask::reward(const Eigen::Ref<const VectorD>& s, const Eigen::Re
   diff.resize(a.size());
   h_diff.resize(a.size());
   diff = a;
-  diff.noalias() -= w_ * s;
-  h_diff.noalias() = h_ * diff;
-  return -diff.dot(h_diff) / static_cast<double>(spec_.m);
+  if (!spec_.zero_state) diff.noalias() -= w_ * s;  // W = 0 there
+  if (block_h_.empty()) {
+    h_diff.noalias() = h_ * diff;
+    return -diff.dot(h_diff) / static_cast<double>(spec_.m);
+  }
+  double form = 0.0;
+  for (int k = 0; k < partition_.num_blocks(); ++k) {
+    const auto& dims = partition_.block(k);
+    const MatrixD& hk = block_h_[static_cast<size_t>(k)];
+    for (size_t j = 0; j < dims.size(); ++j) {
+      double row = 0.0;
+      for (size_t i = 0; i < dims.size(); ++i)
+        row += hk(static_cast<Index>(i), static_cast<Index>(j)) * diff(dims[i]);
+      form += diff(dims[j]) * row;
+    }
+  }
+  return -form / static_cast<double>(spec_.m);
+}
+
+std::shared_ptr<const QuadraticTask> QuadraticTask::shared(const QuadraticSpec& spec) {
+  using Key = std::tuple<int, int, std::uint64_t, double, bool, int, double>;
+  static std::mutex mutex;
+  static std::map<Key, std::weak_ptr<const QuadraticTask>> tasks;
+  const Key key{spec.m,          spec.k,       spec.task_seed, spec.coupling,
+                spec.zero_state, spec.horizon, spec.bound};
+  const std::lock_guard lock(mutex);
+  std::erase_if(tasks, [](const auto& entry) { return entry.second.expired(); });
+  if (auto found = tasks.find(key); found != tasks.end()) return found->second.lock();
+  auto task = std::make_shared<const QuadraticTask>(spec);
+  tasks.emplace(key, task);
+  return task;
 }
 
 double QuadraticTask::expected_reward(const Eigen::Ref<const VectorD>& s,
@@ -276,8 +308,8 @@ void QuadraticTask::expected_reward_grad(const Eigen::Ref<const VectorD>& s,
   d_l *= scale;
 }
 
-QuadraticEnv::QuadraticEnv(const QuadraticSpec& spec) : task_(spec) {
-  const Index m = task_.m();
+QuadraticEnv::QuadraticEnv(const QuadraticSpec& spec) : task_(QuadraticTask::shared(spec)) {
+  const Index m = task_->m();
   low_ = VectorD::Constant(m, -spec.bound);
   high_ = VectorD::Constant(m, spec.bound);
   state_ = VectorD::Zero(m);
@@ -287,7 +319,7 @@ QuadraticEnv::QuadraticEnv(const QuadraticSpec& spec) : task_(spec) {
 }
 
 std::string QuadraticEnv::id() const {
-  const QuadraticSpec& spec = task_.spec();
+  const QuadraticSpec& spec = task_->spec();
   const QuadraticSpec defaults;
   std::vector<std::string> options;
   if (spec.task_seed != defaults.task_seed)
@@ -304,7 +336,7 @@ std::string QuadraticEnv::id() const {
 }
 
 void QuadraticEnv::draw_state() {
-  if (task_.spec().zero_state) {
+  if (task_->spec().zero_state) {
     state_.setZero();
     return;
   }
@@ -331,7 +363,7 @@ StepResult QuadraticEnv::step(std::span<const double> action, std::span<double> 
                                                         " values, expected " + std::to_string(m));
   validate_and_clip(*this, action, std::span<double>(clipped_.data(), static_cast<size_t>(m)));
   StepResult result;
-  result.reward = task_.reward(state_, clipped_, diff_, h_diff_);
+  result.reward = task_->reward(state_, clipped_, diff_, h_diff_);
   ++steps_;
   draw_state();
   Eigen::Map<VectorD>(obs.data(), m) = state_;

@@ -57,10 +57,7 @@ void CriticActionValue::hessian_statistic(const Eigen::Ref<const Matrix>& obs,
     if (average) average(h);
     return;
   }
-  for (Index b = 0; b < obs.cols(); ++b) {
-    critic_.interaction(params_.data(), cache_, b, interaction_);
-    h += interaction_.cast<double>();
-  }
+  critic_.accumulate_interaction(params_.data(), cache_, h, interaction_);
   h /= n;
   if (average) average(h);
   h = h.cwiseAbs();

@@ -14,9 +14,8 @@ SurrogateStats policy_gradient(const policy::GaussianPolicy& pi, const PolicyGra
   ControlVariate cv;
   if (stein) {
     // f(theta) = mu_theta(s) + L_theta xi at the current parameters.
-    pi.factor(ws.factor);
     ws.reparam = ws.policy.mean;
-    ws.reparam.noalias() += ws.factor * *batch.xi;
+    pi.add_factor_times(*batch.xi, ws.reparam, ws.policy);
     cv = {.partition = &pi.partition(), .action_grad = batch.qgrad, .reparam_point = &ws.reparam};
   }
   SurrogateStats s = unified_surrogate(ws.logp_new, *batch.logp_old, *batch.adv, clip, cv,

@@ -96,7 +96,7 @@ GaussianPolicyT<T>::GaussianPolicyT(const GaussianPolicyConfig& config, Partitio
                "policy partition covers " + std::to_string(partition_.num_dims()) +
                    " dims but the action has " + std::to_string(config.act_dim));
   params_ = Vec::Zero(net_.num_params() + config.act_dim * config.act_dim);
-  update_free_mask();
+  update_layout();
   if (!config.mean_factors.empty())
     mean_mask_ = factored_mask<T>(net_, config.mean_factors, config.obs_dim, config.act_dim);
 }
@@ -112,13 +112,102 @@ Eigen::Map<const typename GaussianPolicyT<T>::Mat> GaussianPolicyT<T>::cov_param
 }
 
 template <class T>
-void GaussianPolicyT<T>::update_free_mask() {
+void GaussianPolicyT<T>::update_layout() {
+  order_.clear();
+  block_start_.assign(1, 0);
+  packed_start_.assign(1, 0);
+  for (const auto& dims : partition_.blocks()) {
+    const auto n = static_cast<Index>(dims.size());
+    order_.insert(order_.end(), dims.begin(), dims.end());
+    block_start_.push_back(block_start_.back() + n);
+    packed_start_.push_back(packed_start_.back() + n * n);
+  }
+}
+
+template <class T>
+void GaussianPolicyT<T>::pack_factor(Vec& packed) const {
+  const auto c = cov_params();
+  if (config_.covariance == Covariance::kDiag) {
+    packed = c.diagonal().array().exp().matrix();
+    return;
+  }
+  packed.resize(packed_start_.back());
+  for (int k = 0; k < partition_.num_blocks(); ++k) {
+    const auto& dims = partition_.block(k);
+    const auto n = static_cast<Index>(dims.size());
+    Eigen::Map<Mat> lk(packed.data() + packed_start_[static_cast<size_t>(k)], n, n);
+    for (Index j = 0; j < n; ++j) {
+      const int dj = dims[static_cast<size_t>(j)];
+      for (Index i = 0; i < j; ++i) lk(i, j) = T(0);
+      lk(j, j) = std::exp(c(dj, dj));
+      for (Index i = j + 1; i < n; ++i) lk(i, j) = c(dims[static_cast<size_t>(i)], dj);
+    }
+  }
+}
+
+template <class T>
+void GaussianPolicyT<T>::gather_rows(const Eigen::Ref<const Mat>& x, Mat& rows) const {
+  rows.resize(x.rows(), x.cols());
+  for (Index b = 0; b < x.cols(); ++b)
+    for (Index r = 0; r < x.rows(); ++r) rows(r, b) = x(order_[static_cast<size_t>(r)], b);
+}
+
+template <class T>
+void GaussianPolicyT<T>::scatter_rows(const Mat& rows, Eigen::Ref<Mat> x) const {
+  for (Index b = 0; b < x.cols(); ++b)
+    for (Index r = 0; r < x.rows(); ++r) x(order_[static_cast<size_t>(r)], b) = rows(r, b);
+}
+
+template <class T>
+void GaussianPolicyT<T>::solve_rows(const Vec& packed, Mat& rows, bool transpose) const {
+  for (int k = 0; k < partition_.num_blocks(); ++k) {
+    const Index n = block_start_[static_cast<size_t>(k) + 1] - block_start_[static_cast<size_t>(k)];
+    const Eigen::Map<const Mat> lk(packed.data() + packed_start_[static_cast<size_t>(k)], n, n);
+    auto block = rows.middleRows(block_start_[static_cast<size_t>(k)], n);
+    if (transpose) {
+      lk.template triangularView<Eigen::Lower>().transpose().solveInPlace(block);
+    } else {
+      lk.template triangularView<Eigen::Lower>().solveInPlace(block);
+    }
+  }
+}
+
+template <class T>
+void GaussianPolicyT<T>::add_factor_gradient(const Mat& u_rows, const Mat& v_rows, T* grad_c,
+                                             Mat& block_grad) const {
   const Index m = act_dim();
-  free_ = Mat::Zero(m, m);
-  if (config_.covariance == Covariance::kDiag) return;
-  for (Index j = 0; j < m; ++j)
-    for (Index i = j + 1; i < m; ++i)
-      if (partition_.same_block(static_cast<int>(i), static_cast<int>(j))) free_(i, j) = T(1);
+  const auto c = cov_params();
+  Eigen::Map<Mat> g(grad_c, m, m);
+  // d(log L_ii): dJ/dL_ii L_ii.
+  if (config_.covariance == Covariance::kDiag) {
+    for (Index i = 0; i < m; ++i) g(i, i) += u_rows.row(i).dot(v_rows.row(i)) * std::exp(c(i, i));
+    return;
+  }
+  // A block this large takes its n x n products from one matrix product, a
+  // smaller one from dot products of its rows.
+  constexpr Index kProductFrom = 16;
+  for (int k = 0; k < partition_.num_blocks(); ++k) {
+    const auto& dims = partition_.block(k);
+    const auto n = static_cast<Index>(dims.size());
+    const Index start = block_start_[static_cast<size_t>(k)];
+    if (n >= kProductFrom) {
+      block_grad.resize(n, n);
+      block_grad.noalias() = u_rows.middleRows(start, n) * v_rows.middleRows(start, n).transpose();
+      for (Index j = 0; j < n; ++j) {
+        const int dj = dims[static_cast<size_t>(j)];
+        g(dj, dj) += block_grad(j, j) * std::exp(c(dj, dj));
+        for (Index i = j + 1; i < n; ++i) g(dims[static_cast<size_t>(i)], dj) += block_grad(i, j);
+      }
+      continue;
+    }
+    for (Index j = 0; j < n; ++j) {
+      const int dj = dims[static_cast<size_t>(j)];
+      const auto vj = v_rows.row(start + j);
+      g(dj, dj) += u_rows.row(start + j).dot(vj) * std::exp(c(dj, dj));
+      for (Index i = j + 1; i < n; ++i)
+        g(dims[static_cast<size_t>(i)], dj) += u_rows.row(start + i).dot(vj);
+    }
+  }
 }
 
 template <class T>
@@ -140,22 +229,28 @@ void GaussianPolicyT<T>::set_partition(const Partition& partition) {
   // partition is not part of L (L_ij = 0 there) even if it holds a stale
   // value (e.g. left by optimiser momentum after an earlier split), so it
   // must come back as zero when the new partition frees it.
-  const Mat old_free = free_;
+  const Partition old = partition_;
   partition_ = partition;
-  update_free_mask();
+  update_layout();
   auto c = cov_params();
   const Index m = act_dim();
   for (Index j = 0; j < m; ++j)
     for (Index i = 0; i < m; ++i)
-      if (i != j && (free_(i, j) == T(0) || old_free(i, j) == T(0))) c(i, j) = T(0);
+      if (i != j && (!is_free(i, j) || !old.same_block(static_cast<int>(i), static_cast<int>(j))))
+        c(i, j) = T(0);
 }
 
 template <class T>
 void GaussianPolicyT<T>::factor(Mat& out) const {
   const auto c = cov_params();
-  out.resize(act_dim(), act_dim());
-  out = c.cwiseProduct(free_);
-  out.diagonal() = c.diagonal().array().exp().matrix();
+  const Index m = act_dim();
+  out.setZero(m, m);
+  for (Index j = 0; j < m; ++j) {
+    out(j, j) = std::exp(c(j, j));
+    if (config_.covariance == Covariance::kBlock)
+      for (int i : partition_.block(partition_.block_of(static_cast<int>(j))))
+        if (i > j) out(i, j) = c(i, j);
+  }
 }
 
 template <class T>
@@ -178,13 +273,35 @@ template <class T>
 void GaussianPolicyT<T>::sample(const Eigen::Ref<const Mat>& obs, Rng& rng, Mat& action, Mat& xi,
                                 Workspace& ws) const {
   mean(obs, ws);
-  factor(ws.factor);
   xi.resize(act_dim(), obs.cols());
   for (Index b = 0; b < xi.cols(); ++b)
     for (Index i = 0; i < xi.rows(); ++i) xi(i, b) = static_cast<T>(rng.normal());
-  action.resize(act_dim(), obs.cols());
-  action.noalias() = ws.factor.template triangularView<Eigen::Lower>() * xi;
-  action += ws.mean;
+  action = ws.mean;
+  add_factor_times(xi, action, ws);
+}
+
+template <class T>
+void GaussianPolicyT<T>::add_factor_times(const Eigen::Ref<const Mat>& xi, Mat& out,
+                                          Workspace& ws) const {
+  POSA_REQUIRE(xi.rows() == act_dim() && out.rows() == act_dim() && out.cols() == xi.cols(),
+               "policy factor product: xi and the output must both be act_dim x batch");
+  pack_factor(ws.packed);
+  if (config_.covariance == Covariance::kDiag) {
+    out.array() += xi.array().colwise() * ws.packed.array();
+    return;
+  }
+  gather_rows(xi, ws.rows);
+  ws.rows_out.resize(ws.rows.rows(), ws.rows.cols());
+  for (int k = 0; k < partition_.num_blocks(); ++k) {
+    const Index start = block_start_[static_cast<size_t>(k)];
+    const Index n = block_start_[static_cast<size_t>(k) + 1] - start;
+    const Eigen::Map<const Mat> lk(ws.packed.data() + packed_start_[static_cast<size_t>(k)], n, n);
+    ws.rows_out.middleRows(start, n).noalias() =
+        lk.template triangularView<Eigen::Lower>() * ws.rows.middleRows(start, n);
+  }
+  for (Index b = 0; b < out.cols(); ++b)
+    for (Index r = 0; r < out.rows(); ++r)
+      out(order_[static_cast<size_t>(r)], b) += ws.rows_out(r, b);
 }
 
 template <class T>
@@ -196,11 +313,17 @@ void GaussianPolicyT<T>::log_prob_blocks(const Eigen::Ref<const Mat>& obs,
                    std::to_string(action.cols()) + ", expected " + std::to_string(act_dim()) + "x" +
                    std::to_string(obs.cols()));
   mean(obs, ws);
-  factor(ws.factor);
+  pack_factor(ws.packed);
   ws.z = action - ws.mean;
-  // L is block-diagonal up to a permutation, so one triangular solve with the
-  // whole factor gives every block's whitened residual at once.
-  ws.factor.template triangularView<Eigen::Lower>().solveInPlace(ws.z);
+  if (config_.covariance == Covariance::kDiag) {
+    ws.z.array().colwise() /= ws.packed.array();
+  } else {
+    // L is block-diagonal up to a permutation: each block's whitened
+    // residual is one small triangular solve on its rows.
+    gather_rows(ws.z, ws.z_rows);
+    solve_rows(ws.packed, ws.z_rows, false);
+    scatter_rows(ws.z_rows, ws.z);
+  }
   const auto c = cov_params();
   const int num_blocks = partition_.num_blocks();
   out.resize(num_blocks, obs.cols());
@@ -239,8 +362,8 @@ void GaussianPolicyT<T>::backward(const Eigen::Ref<const Mat>& obs, Workspace& w
   const Index batch = obs.cols();
   POSA_REQUIRE(ws.mean.cols() == batch, "policy backward called without a matching forward pass");
   ws.grad_mean.setZero(m, batch);
-  ws.grad_l.setZero(m, m);
   Eigen::Map<Mat> grad_c(grad + net_.num_params(), m, m);
+  const bool diag = config_.covariance == Covariance::kDiag;
   if (up.log_prob != nullptr) {
     POSA_REQUIRE(up.log_prob->rows() == partition_.num_blocks() && up.log_prob->cols() == batch,
                  "log-probability gradient must be K x batch");
@@ -254,9 +377,19 @@ void GaussianPolicyT<T>::backward(const Eigen::Ref<const Mat>& obs, Workspace& w
       ws.weighted.row(i) = up.log_prob->row(k).cwiseProduct(ws.z.row(i));
       grad_c(i, i) -= up.log_prob->row(k).sum();
     }
-    ws.factor.template triangularView<Eigen::Lower>().transpose().solveInPlace(ws.weighted);
-    ws.grad_mean += ws.weighted;
-    ws.grad_l.noalias() += ws.weighted * ws.z.transpose();
+    if (diag) {
+      ws.weighted.array().colwise() /= ws.packed.array();
+      ws.grad_mean += ws.weighted;
+      add_factor_gradient(ws.weighted, ws.z, grad_c.data(), ws.block_grad);
+    } else {
+      POSA_REQUIRE(ws.z_rows.cols() == batch,
+                   "policy backward needs the preceding log_prob_blocks()");
+      gather_rows(ws.weighted, ws.rows);
+      solve_rows(ws.packed, ws.rows, true);
+      scatter_rows(ws.rows, ws.weighted);
+      ws.grad_mean += ws.weighted;
+      add_factor_gradient(ws.rows, ws.z_rows, grad_c.data(), ws.block_grad);
+    }
   }
   if (up.reparam != nullptr) {
     POSA_REQUIRE(up.xi != nullptr, "policy backward: a reparameterised gradient needs xi");
@@ -264,13 +397,16 @@ void GaussianPolicyT<T>::backward(const Eigen::Ref<const Mat>& obs, Workspace& w
                      up.xi->cols() == batch,
                  "reparameterised gradient and xi must be act_dim x batch");
     ws.grad_mean += *up.reparam;
-    ws.grad_l.noalias() += *up.reparam * up.xi->transpose();
+    if (diag) {
+      add_factor_gradient(*up.reparam, *up.xi, grad_c.data(), ws.block_grad);
+    } else {
+      gather_rows(*up.reparam, ws.rows);
+      gather_rows(*up.xi, ws.rows_out);
+      add_factor_gradient(ws.rows, ws.rows_out, grad_c.data(), ws.block_grad);
+    }
   }
-  // Chain rule into C: free off-diagonal entries are L itself, the diagonal
-  // is log L_ii; everything else is not a parameter.
-  grad_c += ws.grad_l.cwiseProduct(free_);
-  const auto c = cov_params();
-  for (Index i = 0; i < m; ++i) grad_c(i, i) += ws.grad_l(i, i) * std::exp(c(i, i)) + up.entropy;
+  // The entropy's gradient: dH/d(log L_ii) = 1.
+  for (Index i = 0; i < m; ++i) grad_c(i, i) += up.entropy;
   net_.backward(params_.data(), obs, ws.net, ws.grad_mean, grad);
   if (mean_mask_.size() > 0) {
     Eigen::Map<Vec> g(grad, mean_mask_.size());
@@ -326,7 +462,7 @@ void GaussianPolicyT<T>::load(io::ByteReader& in) {
       in.get_matrix<T>(act_dim(), act_dim(), "policy covariance");
   partition_ = std::move(partition);
   params_ = std::move(params);
-  update_free_mask();
+  update_layout();
 }
 
 template class GaussianPolicyT<float>;

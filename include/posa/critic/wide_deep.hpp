@@ -108,6 +108,13 @@ class WideDeepCriticT {
   // beta_1 V(s) V(s)^T for column b of the last forward in cache (act_dim x act_dim):
   // the wide part's off-diagonal action Hessian at that state.
   void interaction(const T* params, const Cache& cache, Index b, Mat& out) const;
+  // Adds sum over the batch of the last forward of beta_1 V(s) V(s)^T to
+  // sum (act_dim x act_dim, symmetric, in double): the sum of interaction() over the
+  // columns as matrix products of the stacked V(s), chunk by chunk of
+  // columns (O(m^2 n_fm batch) multiply-adds at matrix-product speed, no
+  // m x m matrix per sample). `chunk` is scratch.
+  void accumulate_interaction(const T* params, const Cache& cache, MatrixD& sum,
+                              MatrixD& chunk) const;
 
   // Adds sum over the batch of the last forward of |offdiag(V(s) V(s)^T)|
   // to sum (act_dim x act_dim, diagonal left untouched): the Hessian

@@ -5,6 +5,8 @@
 // under a hidden permutation of the dims.
 
 #include <cstdint>
+#include <memory>
+#include <vector>
 
 #include "posa/core/rng.hpp"
 #include "posa/env/env.hpp"
@@ -37,6 +39,11 @@ class QuadraticTask {
   // Validates the spec (Error naming the problem); an Error too if the
   // coupling makes H indefinite.
   explicit QuadraticTask(const QuadraticSpec& spec);
+  // The task of `spec`, shared by every caller that asks for the same spec
+  // while one holds it: the environments of a VecEnv read one H and one W
+  // (2 m^2 doubles, 16 MB at m = 1000) instead of a copy each, which at
+  // m = 1000 and 16 environments no longer fit in the cache. Thread-safe.
+  static std::shared_ptr<const QuadraticTask> shared(const QuadraticSpec& spec);
 
   [[nodiscard]] const QuadraticSpec& spec() const { return spec_; }
   [[nodiscard]] int m() const { return spec_.m; }
@@ -44,7 +51,9 @@ class QuadraticTask {
   [[nodiscard]] const MatrixD& target_map() const { return w_; }  // W (m x m)
   [[nodiscard]] const Partition& partition() const { return partition_; }
 
-  // r(s, a) for an action already clipped to the bounds.
+  // r(s, a) for an action already clipped to the bounds. Without coupling
+  // H is block-diagonal and the quadratic form runs over the blocks,
+  // O(m^2) for W s plus O(sum_k |B_k|^2) instead of 2 m^2.
   [[nodiscard]] double reward(const Eigen::Ref<const VectorD>& s,
                               const Eigen::Ref<const VectorD>& a) const;
   // The same into caller-owned buffers of size m (no allocation: the
@@ -69,6 +78,9 @@ class QuadraticTask {
   MatrixD h_;
   MatrixD w_;
   Partition partition_;
+  // H_k = H restricted to block k (|B_k| x |B_k|, the block's dim order);
+  // empty when a coupling makes H dense.
+  std::vector<MatrixD> block_h_;
 };
 
 class QuadraticEnv final : public Env {
@@ -78,15 +90,15 @@ class QuadraticEnv final : public Env {
   // "Quadratic-m<M>-k<K>" with the non-default options appended, e.g.
   // "Quadratic-m6-k2:state=zero"; parse_quadratic() reads it back.
   [[nodiscard]] std::string id() const override;
-  [[nodiscard]] Index obs_dim() const override { return task_.m(); }
-  [[nodiscard]] Index act_dim() const override { return task_.m(); }
+  [[nodiscard]] Index obs_dim() const override { return task_->m(); }
+  [[nodiscard]] Index act_dim() const override { return task_->m(); }
   [[nodiscard]] const VectorD& action_low() const override { return low_; }
   [[nodiscard]] const VectorD& action_high() const override { return high_; }
-  [[nodiscard]] int horizon() const override { return task_.spec().horizon; }
+  [[nodiscard]] int horizon() const override { return task_->spec().horizon; }
   // A fresh state every step that no action influences: a contextual bandit.
   [[nodiscard]] double default_discount() const override { return 0.0; }
   [[nodiscard]] std::optional<Partition> true_partition() const override {
-    return task_.partition();
+    return task_->partition();
   }
   void reset(std::uint64_t seed, std::span<double> obs) override;
   // An Error before the first reset() and after the episode's last step.
@@ -95,14 +107,14 @@ class QuadraticEnv final : public Env {
   void save_state(io::ByteWriter& out) const override;
   void load_state(io::ByteReader& in) override;
 
-  [[nodiscard]] const QuadraticTask& task() const { return task_; }
+  [[nodiscard]] const QuadraticTask& task() const { return *task_; }
   // The state the next action responds to.
   [[nodiscard]] const VectorD& state() const { return state_; }
 
  private:
   void draw_state();
 
-  QuadraticTask task_;
+  std::shared_ptr<const QuadraticTask> task_;
   VectorD low_, high_, state_, clipped_;
   VectorD diff_, h_diff_;  // reward scratch
   Rng rng_;

@@ -89,7 +89,7 @@ class CriticActionValue final : public ActionValue {
   const Vector& params_;
   HessianStatistic statistic_;
   critic::WideDeepCritic::Cache cache_;
-  Matrix interaction_;
+  MatrixD interaction_;  // accumulate_interaction's scratch
 };
 
 // The units of the critic's action input (RunSpec::critic_action_units).

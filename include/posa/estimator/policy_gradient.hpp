@@ -28,7 +28,6 @@ struct PolicyGradientBatch {
 struct PolicyGradientWorkspace {
   policy::GaussianPolicy::Workspace policy;
   Matrix logp_new;   // K x n
-  Matrix factor;     // L, act_dim x act_dim
   Matrix reparam;    // f(theta) = mu(s) + L xi, act_dim x n (stein)
   Matrix grad_logp;  // d(weight * loss)/d logp_new, K x n
   Matrix grad_f;     // d(weight * loss)/d f, act_dim x n (stein)

@@ -12,6 +12,12 @@
 // C_ij = L_ij for the free entries (i > j, same block, `block` only) and
 // zero elsewhere. Keeping the full m x m layout means a partition change
 // never moves a parameter, so optimiser state stays aligned.
+//
+// The work on L never touches the m x m matrix: sampling, the whitening
+// solve and the gradient run block by block on the rows of a batch taken
+// in block order, O(sum_k |B_k|^2) per sample (O(m) for `diag`), not
+// O(m^2). At m = 1000 with 200 blocks that is 5,000 instead of 500,000
+// multiply-adds per sample and solve.
 
 #include <string>
 
@@ -73,10 +79,16 @@ class GaussianPolicyT {
     typename nn::MlpT<T>::Cache net;
     Mat mean;       // mu(s), act_dim x batch
     Mat z;          // L^{-1} (a - mu), from the last log_prob_blocks
-    Mat weighted;   // scratch
-    Mat grad_mean;  // dJ/dmu
-    Mat grad_l;     // dJ/dL, act_dim x act_dim
-    Mat factor;     // L
+    Mat weighted;   // scratch, act_dim x batch
+    Mat grad_mean;  // dJ/dmu, act_dim x batch
+    // L packed (sum_k |B_k|^2 values: block k's |B_k| x |B_k| lower
+    // triangle, column-major, after block k-1's), or its diagonal (act_dim
+    // values) for `diag`; written by every call that applies L.
+    Vec packed;
+    Mat rows;        // scratch, act_dim x batch, rows in block order
+    Mat rows_out;    // scratch, act_dim x batch, rows in block order
+    Mat z_rows;      // z with its rows in block order (`block`), for backward()
+    Mat block_grad;  // scratch: one large block's dJ/dL_k
   };
 
   // What backward() propagates: J = sum_{k,b} log_prob[k,b] * lp_k(a_b|s_b)
@@ -103,8 +115,11 @@ class GaussianPolicyT {
   // The covariance block C of the flat parameters (act_dim x act_dim).
   Eigen::Map<Mat> cov_params();
   [[nodiscard]] Eigen::Map<const Mat> cov_params() const;
-  // Whether C(i, j) is a free parameter under the current partition.
-  [[nodiscard]] bool is_free(Index i, Index j) const { return free_(i, j) != T(0); }
+  // Whether C(i, j) (i != j) is a free parameter under the current partition.
+  [[nodiscard]] bool is_free(Index i, Index j) const {
+    return config_.covariance == Covariance::kBlock && i > j &&
+           partition_.same_block(static_cast<int>(i), static_cast<int>(j));
+  }
   // 1 for each mean-network parameter a factored network keeps, 0 for the
   // weights across factors (empty for a dense network).
   [[nodiscard]] const Vec& mean_mask() const { return mean_mask_; }
@@ -128,6 +143,8 @@ class GaussianPolicyT {
   // a = mu(s) + L xi with xi ~ N(0, I) drawn from rng column by column.
   void sample(const Eigen::Ref<const Mat>& obs, Rng& rng, Mat& action, Mat& xi,
               Workspace& ws) const;
+  // out += L xi (act_dim x batch each), block by block.
+  void add_factor_times(const Eigen::Ref<const Mat>& xi, Mat& out, Workspace& ws) const;
 
   // Per-block log-densities, K x batch (row k: log pi_k(a_{B_k}|s)). Keeps
   // the intermediate results in ws for backward().
@@ -154,14 +171,27 @@ class GaussianPolicyT {
   void load(io::ByteReader& in);
 
  private:
-  void update_free_mask();
+  void update_layout();
+  void pack_factor(Vec& packed) const;
+  // Rows of x (act_dim x batch) in block order into `rows`, and back.
+  void gather_rows(const Eigen::Ref<const Mat>& x, Mat& rows) const;
+  void scatter_rows(const Mat& rows, Eigen::Ref<Mat> x) const;
+  // x = L^{-1} x or x = L^{-T} x with x's rows in block order (`block`).
+  void solve_rows(const Vec& packed, Mat& rows, bool transpose) const;
+  // dJ/dC += the free and diagonal entries of dJ/dL = u v^T, with u and v
+  // act_dim x batch (rows in block order for `block`, else in dim order).
+  void add_factor_gradient(const Mat& u_rows, const Mat& v_rows, T* grad_c, Mat& block_grad) const;
 
   GaussianPolicyConfig config_;
   Partition partition_;
   nn::MlpT<T> net_;
   Vec params_;
-  Mat free_;       // 1 where C(i, j) with i > j is a free parameter, else 0
   Vec mean_mask_;  // see mean_mask()
+  // The block order: order_[block_start_[k] + r] is dim r of block k, and
+  // L_k starts at packed_start_[k] in a packed factor.
+  std::vector<int> order_;
+  std::vector<Index> block_start_;
+  std::vector<Index> packed_start_;
 };
 
 using GaussianPolicy = GaussianPolicyT<Scalar>;
