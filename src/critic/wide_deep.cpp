@@ -303,16 +303,27 @@ void WideDeepCriticT<T>::interaction(const T* params, const Cache& cache, Index 
   out *= params[num_params() - 2];
 }
 
-template <class T>
-void WideDeepCriticT<T>::accumulate_interaction(const T* params, const Cache& cache, MatrixD& sum,
-                                                MatrixD& chunk) const {
+namespace {
+
+// The checks of the interaction statistics: a forward pass in cache, and
+// an act_dim x act_dim sum.
+template <class Cache>
+void check_interaction_sum(const Cache& cache, const MatrixD& sum, Index m) {
   POSA_REQUIRE(!cache.state_net.out.empty(),
                "critic interaction statistic needs a forward pass first");
-  const Index m = act_dim(), k = n_fm();
   POSA_REQUIRE(sum.rows() == m && sum.cols() == m, "critic interaction sum is " +
                                                        std::to_string(sum.rows()) + "x" +
                                                        std::to_string(sum.cols()) + ", expected " +
                                                        std::to_string(m) + "x" + std::to_string(m));
+}
+
+}  // namespace
+
+template <class T>
+void WideDeepCriticT<T>::accumulate_interaction(const T* params, const Cache& cache, MatrixD& sum,
+                                                MatrixD& chunk) const {
+  const Index m = act_dim(), k = n_fm();
+  check_interaction_sum(cache, sum, m);
   const Mat& heads = cache.state_net.out.back();
   // 64 samples of n_fm = 4 give products of rank 256, deep enough for the
   // matrix-product kernel, with 2 MB of scratch at m = 1000.
@@ -333,13 +344,8 @@ void WideDeepCriticT<T>::accumulate_interaction(const T* params, const Cache& ca
 
 template <class T>
 void WideDeepCriticT<T>::accumulate_abs_interaction(const Cache& cache, MatrixD& sum) const {
-  POSA_REQUIRE(!cache.state_net.out.empty(),
-               "critic interaction statistic needs a forward pass first");
   const Index m = act_dim(), k = n_fm();
-  POSA_REQUIRE(sum.rows() == m && sum.cols() == m, "critic interaction sum is " +
-                                                       std::to_string(sum.rows()) + "x" +
-                                                       std::to_string(sum.cols()) + ", expected " +
-                                                       std::to_string(m) + "x" + std::to_string(m));
+  check_interaction_sum(cache, sum, m);
   const Mat& heads = cache.state_net.out.back();
   for (Index b = 0; b < heads.cols(); ++b) {
     const T* v = heads.col(b).data() + 1 + 2 * m;
