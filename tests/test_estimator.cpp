@@ -313,7 +313,7 @@ TEST(Unbiasedness, CriticsInPolicyUnitsKeepEveryPresetUnbiased) {
   Rng init(3);
   pol.init(init);
   for (Index i = 0; i < m; ++i)
-    pol.cov_params()(i, i) = static_cast<Scalar>(-1.2 + 0.15 * static_cast<double>(i % 6));
+    pol.log_std()(i) = static_cast<Scalar>(-1.2 + 0.15 * static_cast<double>(i % 6));
   for (const CriticKind kind : {CriticKind::kFitted, CriticKind::kWrong}) {
     const VarianceReport r =
         measure("Quadratic-m12-k3", kind, kPolicyUnitsRepeats, false, ActionUnits::kPolicy, &pol);

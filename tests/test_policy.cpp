@@ -65,7 +65,7 @@ MatrixD random_matrix(Index rows, Index cols, Rng& rng, double scale = 1.0) {
 void randomize(Policy& p, Rng& rng) {
   const Index net = p.mean_network().num_params();
   for (Index i = 0; i < net; ++i) p.params()[i] += 0.4 * rng.normal();
-  auto c = p.cov_params();
+  MatrixD c = p.cov_matrix();
   const Index m = p.act_dim();
   for (Index j = 0; j < m; ++j)
     for (Index i = 0; i < m; ++i) {
@@ -75,6 +75,7 @@ void randomize(Policy& p, Rng& rng) {
         c(i, j) = 0.6 * rng.normal();
       }
     }
+  p.set_cov_matrix(c);
 }
 
 Policy make_policy(Index obs_dim, Index act_dim, Covariance cov, const std::string& partition,
@@ -155,17 +156,28 @@ TEST(GaussianPolicyTest, RejectsPartitionOfWrongSize) {
 
 TEST(GaussianPolicyTest, InitAndLayout) {
   Policy p(make_config(3, 5, Covariance::kBlock), Partition::parse(5, "0,3|1,2,4"));
-  EXPECT_EQ(p.num_params(), p.mean_network().num_params() + 25);
+  // The mean network, 5 log-stds, and the 1 + 3 free entries of the blocks.
+  const Index net = p.mean_network().num_params();
+  EXPECT_EQ(p.num_params(), net + 5 + 4);
   EXPECT_EQ(p.mean_network().input_size(), 3);
   EXPECT_EQ(p.mean_network().output_size(), 5);
   Rng rng(3);
   p.init(rng);
-  const MatrixD c = p.cov_params();
+  const MatrixD c = p.cov_matrix();
   for (Index j = 0; j < 5; ++j)
     for (Index i = 0; i < 5; ++i) EXPECT_EQ(c(i, j), i == j ? -0.3 : 0.0) << i << "," << j;
-  // The covariance block is the tail of the flat parameter vector.
-  p.cov_params()(4, 2) = 1.25;
-  EXPECT_EQ(p.params()[p.mean_network().num_params() + 2 * 5 + 4], 1.25);
+  // [net | log L_ii | block 0,3: (3,0) | block 1,2,4: (2,1), (4,1), (4,2)].
+  for (Index i = 0; i < 5; ++i) EXPECT_EQ(p.param_index(i, i), net + i);
+  EXPECT_EQ(p.param_index(3, 0), net + 5);
+  EXPECT_EQ(p.param_index(2, 1), net + 6);
+  EXPECT_EQ(p.param_index(4, 1), net + 7);
+  EXPECT_EQ(p.param_index(4, 2), net + 8);
+  EXPECT_EQ(p.param_index(0, 3), -1);
+  EXPECT_EQ(p.param_index(1, 0), -1);
+  p.params()[net + 8] = 1.25;
+  EXPECT_EQ(p.cov_matrix()(4, 2), 1.25);
+  EXPECT_EQ(p.factor()(4, 2), 1.25);
+  expect_error([&] { (void)p.param_index(5, 0); }, {"(5, 0)", "outside 5x5"});
   // is_free: strictly below the diagonal and inside one block, block covariance only.
   const Partition& part = p.partition();
   for (Index i = 0; i < 5; ++i)
@@ -183,11 +195,15 @@ TEST(GaussianPolicyTest, FactorIsBlockLowerTriangular) {
   for (const Case& cs : density_cases()) {
     SCOPED_TRACE(describe(cs));
     Policy p = make_policy(3, cs.m, cs.cov, cs.partition, 11);
-    // Garbage in non-free entries must not leak into L.
-    auto c = p.cov_params();
+    // Garbage in the entries that are not free is not read.
+    MatrixD garbage = p.cov_matrix();
     for (Index j = 0; j < cs.m; ++j)
       for (Index i = 0; i < cs.m; ++i)
-        if (i != j && !p.is_free(i, j)) c(i, j) = 3.0 + static_cast<double>(i + j);
+        if (i != j && !p.is_free(i, j)) garbage(i, j) = 3.0 + static_cast<double>(i + j);
+    const VectorD before = p.params();
+    p.set_cov_matrix(garbage);
+    EXPECT_EQ(p.params(), before);
+    const MatrixD c = p.cov_matrix();
     const MatrixD l = p.factor();
     MatrixD l2;
     p.factor(l2);
@@ -533,28 +549,30 @@ VectorD finite_difference(Policy p, const Objective& obj) {
   return fd;
 }
 
-// Compares backward() with finite differences, checks that non-free
-// covariance entries get exactly zero and that backward accumulates.
+// Compares backward() with finite differences over every parameter (the
+// covariance's are exactly its diagonal and free entries) and checks that
+// backward accumulates.
 void check_gradient(const Policy& p, const Objective& obj) {
   const Index n = p.num_params();
   const Index net = p.mean_network().num_params();
+  std::vector<std::string> where(static_cast<size_t>(n));
+  for (Index i = 0; i < net; ++i) where[static_cast<size_t>(i)] = "net param " + std::to_string(i);
+  Index cov_params = 0;
+  for (Index j = 0; j < p.act_dim(); ++j)
+    for (Index i = 0; i < p.act_dim(); ++i)
+      if (const Index q = p.param_index(i, j); q >= 0) {
+        where[static_cast<size_t>(q)] = "C(" + std::to_string(i) + "," + std::to_string(j) + ")";
+        ++cov_params;
+      }
+  ASSERT_EQ(net + cov_params, n);
   Rng rng(999);
   const VectorD offset = random_matrix(n, 1, rng);
   VectorD grad = offset;
   obj.accumulate(p, grad);
   grad -= offset;
   const VectorD fd = finite_difference(p, obj);
-  for (Index i = 0; i < n; ++i) {
-    const bool cov = i >= net;
-    const Index ci = cov ? (i - net) % p.act_dim() : -1;
-    const Index cj = cov ? (i - net) / p.act_dim() : -1;
-    const std::string where = cov ? "C(" + std::to_string(ci) + "," + std::to_string(cj) + ")"
-                                  : "net param " + std::to_string(i);
-    EXPECT_NEAR(grad[i], fd[i], 1e-6 * (1.0 + std::abs(fd[i]))) << where;
-    if (cov && ci != cj && !p.is_free(ci, cj)) {
-      EXPECT_EQ(grad[i], 0.0) << where;
-    }
-  }
+  for (Index i = 0; i < n; ++i)
+    EXPECT_NEAR(grad[i], fd[i], 1e-6 * (1.0 + std::abs(fd[i]))) << where[static_cast<size_t>(i)];
   // Not a vacuous comparison: both parts of the parameter vector move J.
   EXPECT_GT(grad.head(net).cwiseAbs().maxCoeff(), 1e-4);
   if (obj.g != nullptr || obj.r != nullptr || obj.entropy != 0.0) {
@@ -627,7 +645,7 @@ void run_gradient_cases(Path path) {
       const VectorD diff = with_h - without_h;
       const Index net = p.mean_network().num_params();
       for (Index i = 0; i < p.num_params(); ++i) {
-        const bool diagonal = i >= net && (i - net) % gc.m == (i - net) / gc.m;
+        const bool diagonal = i >= net && i < net + gc.m;
         EXPECT_NEAR(diff[i], diagonal ? -0.7 : 0.0, 1e-12) << i;
       }
     }
@@ -875,10 +893,24 @@ TEST(GaussianPolicyTest, SetPartitionRemapsFactor) {
   ASSERT_NE(l_old(5, 4), 0.0);
   ASSERT_FALSE(p.is_free(3, 2));
 
-  p.set_partition(Partition::parse(6, "0,1|2,3|4,5"));
+  const Policy before = p;
+  std::vector<Index> moved;
+  p.set_partition(Partition::parse(6, "0,1|2,3|4,5"), &moved);
   EXPECT_EQ(p.partition().to_string(), "0,1|2,3|4,5");
   const MatrixD l_new = p.factor();
-  const auto c = p.cov_params();
+  const MatrixD c = p.cov_matrix();
+  // Each parameter came from the same entry before, or is new (3, 2).
+  ASSERT_EQ(static_cast<Index>(moved.size()), p.num_params());
+  for (Index i = 0; i < 6; ++i)
+    for (Index j = 0; j < 6; ++j) {
+      const Index now = p.param_index(i, j);
+      if (now >= 0) {
+        EXPECT_EQ(moved[static_cast<size_t>(now)], before.param_index(i, j));
+      }
+    }
+  EXPECT_EQ(moved[static_cast<size_t>(p.param_index(3, 2))], -1);
+  for (Index q = 0; q < p.mean_network().num_params(); ++q)
+    ASSERT_EQ(moved[static_cast<size_t>(q)], q);
   // Kept: diagonals and free entries that stay inside one block.
   for (Index i = 0; i < 6; ++i) EXPECT_EQ(l_new(i, i), l_old(i, i));
   EXPECT_EQ(l_new(1, 0), l_old(1, 0));
@@ -929,19 +961,19 @@ TEST(GaussianPolicyTest, SetPartitionKeepsExactlyTheEntriesOfLInsideNewBlocks) {
   Rng rng(702);
   for (int step = 0; step < 30; ++step) {
     SCOPED_TRACE("step " + std::to_string(step) + " from " + p.partition().to_string());
-    // Stale garbage in every non-free entry; factor() must ignore it.
-    auto c = p.cov_params();
-    const MatrixD l_clean = p.factor();
-    for (Index j = 0; j < 6; ++j)
-      for (Index i = 0; i < 6; ++i)
-        if (i != j && !p.is_free(i, j)) c(i, j) = rng.normal();
     const MatrixD l_old = p.factor();
-    ASSERT_EQ(l_old, l_clean);
+    const Index size_before = p.num_params();
     std::vector<int> labels(6);
     for (int& lab : labels) lab = static_cast<int>(rng.below(3));
     const Partition next = Partition::from_labels(labels);
-    p.set_partition(next);
+    std::vector<Index> moved;
+    p.set_partition(next, &moved);
     ASSERT_TRUE(p.partition() == next);
+    Index free = 0;
+    for (const auto& block : next.blocks())
+      free += static_cast<Index>(block.size() * (block.size() - 1) / 2);
+    ASSERT_EQ(p.num_params(), p.mean_network().num_params() + 6 + free);
+    for (Index q : moved) ASSERT_LT(q, size_before);
     const MatrixD l_new = p.factor();
     for (Index j = 0; j < 6; ++j)
       for (Index i = 0; i < 6; ++i) {
@@ -953,7 +985,7 @@ TEST(GaussianPolicyTest, SetPartitionKeepsExactlyTheEntriesOfLInsideNewBlocks) {
     // Keep the free entries non-trivial for the next step.
     for (Index j = 0; j < 6; ++j)
       for (Index i = 0; i < 6; ++i)
-        if (p.is_free(i, j) && rng.uniform() < 0.5) c(i, j) = rng.normal();
+        if (p.is_free(i, j) && rng.uniform() < 0.5) p.params()[p.param_index(i, j)] = rng.normal();
   }
 }
 

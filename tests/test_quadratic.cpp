@@ -466,12 +466,13 @@ TEST(QuadraticClosedForm, PolicyGradientMatchesFiniteDifferences) {
   Rng rng(21);
   policy.init(rng);
   // Non-trivial covariance: random log-stds and free off-diagonals.
-  auto c = policy.cov_params();
+  MatrixD c = policy.cov_matrix();
   for (Index j = 0; j < m; ++j)
     for (Index i = 0; i < m; ++i) {
       if (i == j) c(i, i) = rng.uniform(-1.0, -0.3);
       if (policy.is_free(i, j)) c(i, j) = rng.uniform(-0.3, 0.3);
     }
+  policy.set_cov_matrix(c);
   MatrixD states(m, 8);
   for (Index b = 0; b < states.cols(); ++b) states.col(b) = normal_vector(m, rng);
 
@@ -481,8 +482,8 @@ TEST(QuadraticClosedForm, PolicyGradientMatchesFiniteDifferences) {
   std::vector<Index> coords;
   for (int t = 0; t < 12; ++t)
     coords.push_back(static_cast<Index>(rng.below(static_cast<std::uint64_t>(net_params))));
-  coords.push_back(net_params - 1);                                    // the last output bias
-  for (Index i = 0; i < m * m; ++i) coords.push_back(net_params + i);  // every covariance entry
+  coords.push_back(net_params - 1);  // the last output bias
+  for (Index i = net_params; i < policy.num_params(); ++i) coords.push_back(i);  // all of C
 
   const double h = 1e-6;
   double checked_norm = 0.0;
@@ -498,12 +499,6 @@ TEST(QuadraticClosedForm, PolicyGradientMatchesFiniteDifferences) {
     checked_norm += grad(idx) * grad(idx);
   }
   EXPECT_GT(std::sqrt(checked_norm), 1e-2);
-  // Covariance entries that are not parameters have zero gradient.
-  for (Index j = 0; j < m; ++j)
-    for (Index i = 0; i < m; ++i)
-      if (i != j && !policy.is_free(i, j)) {
-        EXPECT_EQ(grad(net_params + j * m + i), 0.0);
-      }
 }
 
 // ---------------------------------------------------------------------------

@@ -398,7 +398,7 @@ TEST(Surrogate, GradientAtThetaOldIsTheVanillaPolicyGradient) {
   policy::GaussianPolicy pi(pc, Partition::single_block(3));
   Rng rng(2);
   pi.init(rng);
-  pi.cov_params().diagonal() << -0.3f, 0.2f, 0.1f;
+  pi.log_std() << -0.3f, 0.2f, 0.1f;
   const Index batch = 16;
   Matrix obs(5, batch), act, xi, logp_old, logp_new, grad_logp;
   for (Index i = 0; i < obs.size(); ++i) obs.data()[i] = static_cast<Scalar>(rng.normal());

@@ -349,7 +349,12 @@ void update_partition(TrainState& state, const RolloutBuffer& b, CriticWork& cri
   const Partition& next = state.learner->update(critic.hessian);
   // The next rollout samples under the new partition, so its old
   // log-probabilities are those of the partition it was drawn under.
-  if (!(next == state.policy.partition())) state.policy.set_partition(next);
+  if (next == state.policy.partition()) return;
+  // The covariance's parameters move with the blocks, and their Adam
+  // moments with them (a newly free entry starts from zero moments).
+  std::vector<Index> moved;
+  state.policy.set_partition(next, &moved);
+  state.policy_adam.remap(moved);
 }
 
 void synchronize(const RunSpec& spec, TrainState& state, const RolloutBuffer& b, Workers& w,

@@ -165,6 +165,30 @@ const std::string& Transfer::what() const {
 
 namespace {
 
+// The policy's Adam state as checkpoints keep it: its moments in the
+// policy's m x m covariance layout (GaussianPolicy::full_layout), the
+// layout of the parameters' own record, so that a checkpoint does not
+// depend on which covariance entries the running build stores.
+struct PolicyOptimizer {
+  const policy::GaussianPolicy& policy;
+  nn::Adam& adam;
+
+  void save(io::ByteWriter& out) const {
+    nn::Adam full(0, adam.config());
+    full.set_state(adam.steps(), policy.full_layout(adam.first_moment()),
+                   policy.full_layout(adam.second_moment()));
+    full.save(out);
+  }
+  // After the policy's own load, which sets its partition.
+  void load(io::ByteReader& in) {
+    const Index m = policy.act_dim();
+    nn::Adam full(policy.mean_network().num_params() + m * m, adam.config());
+    full.load(in);
+    adam.set_state(full.steps(), policy.compact_layout(full.first_moment()),
+                   policy.compact_layout(full.second_moment()));
+  }
+};
+
 void transfer_replay(Transfer& t, CriticReplay& replay, const RunSpec& spec) {
   t.count(replay.filled);
   POSA_REQUIRE(replay.filled >= 0 && replay.filled <= spec.critic_replay,
@@ -244,7 +268,8 @@ void transfer_sections(TrainState& s, const RunSpec& spec, env::VecEnv& envs, in
   });
   section("policy", [&](Transfer& t) {
     t.object(s.policy);
-    t.object(s.policy_adam);
+    PolicyOptimizer optimizer{s.policy, s.policy_adam};
+    t.object(optimizer);
   });
   section("value", [&](Transfer& t) {
     t.object(s.value);

@@ -446,6 +446,11 @@ void update_policy_value(const RunSpec& spec, const estimator::EstimatorSpec& es
                          TrainState& state, const RolloutBuffer& buffer, UpdateWorkspace& ws,
                          Workers& workers, IterationStats& stats) {
   const double lr = iteration_learning_rate(spec, state);
+  // A partition change resizes the policy's parameters (its covariance
+  // holds only the free entries), and with them the gradients and the
+  // two threads' balance.
+  if (ws.policy[0].grad.size() != state.policy.num_params())
+    ws = make_update_workspace(spec, state, workers.comm.size());
   fit_blocks(ws, state);
   const Epoch e{
       spec, state, buffer, ws, workers.comm, estimator.baseline == estimator::Baseline::kStein, lr};

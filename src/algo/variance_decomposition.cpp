@@ -340,7 +340,8 @@ struct PresetPlan {
   Partition joined;     // joined with the covariance's blocks: the baselines'
   std::string source;
   std::unique_ptr<policy::GaussianPolicy> policy;  // the measured policy under `joined`
-  VectorD block_scale;  // c per block of `joined` (critic_shrink_blocks); else empty
+  std::vector<Index> to_measured;  // index in the measured policy of each of policy's parameters
+  VectorD block_scale;             // c per block of `joined` (critic_shrink_blocks); else empty
   [[nodiscard]] bool has_baseline() const { return spec.baseline != estimator::Baseline::kNone; }
 };
 
@@ -408,6 +409,7 @@ PresetPlan plan_preset(estimator::Preset preset, const DecompositionSubject& sub
       .joined = Partition::single_block(m),
       .source = "fixed",
       .policy = nullptr,
+      .to_measured = {},
       .block_scale = {}};
   if (p.spec.source == estimator::PartitionSource::kLearned) {
     const estimator::EstimatorSpec& run = tr.estimator();
@@ -430,23 +432,14 @@ PresetPlan plan_preset(estimator::Preset preset, const DecompositionSubject& sub
     if (p.spec.source == estimator::PartitionSource::kTrue) p.source = "true";
   }
   p.joined = join_with_covariance(p.partition, tr.policy());
-  p.policy = std::make_unique<policy::GaussianPolicy>(tr.policy().config(), p.joined);
-  p.policy->params() = tr.policy().params();
+  // `joined` only merges blocks, so every free entry of the measured policy
+  // is kept; the entries it newly frees are zero, as in L.
+  p.policy = std::make_unique<policy::GaussianPolicy>(tr.policy());
+  p.policy->set_partition(p.joined);
+  p.to_measured = p.policy->param_map_to(tr.policy());
   if (shrink_blocks(tr.spec(), config) && p.has_baseline())
     p.block_scale = block_scales_of(p, tr.policy(), ref, critic);
   return p;
-}
-
-// 1 for the measured policy's free parameters (its mean network, log-stds
-// and free covariance entries), 0 elsewhere.
-VectorD free_parameter_mask(const policy::GaussianPolicy& pi) {
-  const Index m = pi.act_dim();
-  VectorD mask = VectorD::Ones(pi.num_params());
-  const Index cov = pi.num_params() - m * m;
-  for (Index j = 0; j < m; ++j)
-    for (Index i = 0; i < m; ++i)
-      if (i != j && !pi.is_free(i, j)) mask(cov + j * m + i) = 0.0;
-  return mask;
 }
 
 // ---- one state -------------------------------------------------------------
@@ -543,23 +536,33 @@ void continue_from_state(const Setup& s, Worker& w, int i, StateScratch& sc) {
 
 // -grad of the surrogate for one sample (obs1, act1) under pi with per-block
 // advantages adv (K x 1) and, for stein, xi and dQ/da: the sample's
-// gradient of the objective, masked to the measured parameters.
+// gradient of the objective in the measured policy's parameters: pi's own
+// when to_measured is null, else taken there by that map (a parameter the
+// measured policy does not have is left out).
 void sample_gradient(const policy::GaussianPolicy& pi, const Setup& s, StateScratch& sc,
                      const Matrix& obs1, const Matrix& act1, const Matrix& adv, const Matrix* xi,
-                     const Matrix* qgrad, const VectorD& mask, Eigen::Ref<VectorD> out) {
+                     const Matrix* qgrad, const std::vector<Index>* to_measured,
+                     Eigen::Ref<VectorD> out) {
   pi.log_prob_blocks(obs1, act1, sc.logp1, sc.lws);
   sc.grad.setZero(pi.num_params());
   estimator::policy_gradient(
       pi,
       {.obs = &obs1, .act = &act1, .logp_old = &sc.logp1, .adv = &adv, .xi = xi, .qgrad = qgrad},
       s.spec.clip, Scalar(1), Scalar(0), sc.pg, sc.grad.data());
-  out = -(sc.grad.cast<double>().array() * mask.array()).matrix();
+  if (to_measured == nullptr) {
+    out = -sc.grad.cast<double>();
+    return;
+  }
+  out.setZero();
+  for (Index p = 0; p < pi.num_params(); ++p) {
+    const Index q = (*to_measured)[static_cast<size_t>(p)];
+    if (q >= 0) out[q] = -static_cast<double>(sc.grad[p]);
+  }
 }
 
 struct Measured {
   const std::vector<PresetPlan>& plans;
   const CriticSource& critic;
-  const VectorD& mask;
   double adv_mean = 0.0, adv_std = 1.0;
 };
 
@@ -577,7 +580,7 @@ void state_estimates(const Setup& s, const Measured& ms, Worker& w, int i, State
   sc.ones.setOnes(s.policy.partition().num_blocks(), 1);
   for (int j = 0; j < A; ++j) {
     sc.act1 = sc.act.col(j);
-    sample_gradient(s.policy, s, sc, w.obs1, sc.act1, sc.ones, nullptr, nullptr, ms.mask,
+    sample_gradient(s.policy, s, sc, w.obs1, sc.act1, sc.ones, nullptr, nullptr, nullptr,
                     sc.u.col(j));
   }
   double traj = 0.0;
@@ -626,7 +629,7 @@ void state_estimates(const Setup& s, const Measured& ms, Worker& w, int i, State
           sc.qgrad1 = c * sc.qgrad.col(j);
         }
         sample_gradient(*plan.policy, s, sc, w.obs1, sc.act1, sc.adv1, stein ? &sc.xi_col : nullptr,
-                        stein ? &sc.qgrad1 : nullptr, ms.mask, sc.w.col(j));
+                        stein ? &sc.qgrad1 : nullptr, &plan.to_measured, sc.w.col(j));
       }
     }
     sc.gbar_j = sc.w;
@@ -930,8 +933,7 @@ DecompositionReport decompose_variance(const DecompositionSubject& subject,
   std::vector<PresetPlan> plans;
   for (auto p : config.estimators)
     plans.push_back(plan_preset(p, subject, config, ref, critic, true_partition));
-  const VectorD mask = free_parameter_mask(s.policy);
-  const Measured ms{plans, critic, mask, adv_mean, adv_std};
+  const Measured ms{plans, critic, adv_mean, adv_std};
 
   const size_t np = plans.size();
   const Index P = s.policy.num_params();

@@ -38,13 +38,11 @@ VectorD quadratic_objective_grad(const env::QuadraticTask& task, const PolicyD& 
   VectorD grad = VectorD::Zero(policy.num_params());
   policy.backward(obs, ws, up, grad.data());
   // The covariance parameters C: free off-diagonals are L_ij, the diagonal log L_ii.
-  Eigen::Map<MatrixD> grad_c(grad.data() + policy.mean_network().num_params(), m, m);
   for (Index j = 0; j < m; ++j)
     for (Index i = 0; i < m; ++i) {
-      if (i == j)
-        grad_c(i, i) += d_l_total(i, i) * l(i, i);
-      else if (policy.is_free(i, j))
-        grad_c(i, j) += d_l_total(i, j);
+      const Index p = policy.param_index(i, j);
+      if (p < 0) continue;
+      grad[p] += i == j ? d_l_total(i, i) * l(i, i) : d_l_total(i, j);
     }
   return grad;
 }

@@ -104,11 +104,9 @@ policy::GaussianPolicy preset_policy(const policy::GaussianPolicy& base, policy:
   policy::GaussianPolicyConfig c = base.config();
   c.covariance = cov;
   policy::GaussianPolicy p(c, partition);
-  p.params() = base.params();
-  auto cp = p.cov_params();
-  for (Index j = 0; j < p.act_dim(); ++j)
-    for (Index i = 0; i < p.act_dim(); ++i)
-      if (i != j && !p.is_free(i, j)) cp(i, j) = 0;
+  const Index net = p.mean_network().num_params();
+  p.params().head(net) = base.params().head(net);
+  p.set_cov_matrix(base.cov_matrix());
   return p;
 }
 

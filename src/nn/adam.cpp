@@ -43,6 +43,28 @@ void Adam::step(Eigen::Ref<Vector> params, const Eigen::Ref<const Vector>& grad,
   p -= step * m / (v.sqrt() / sqrt_c2 + eps);
 }
 
+void Adam::set_state(long t, Vector first_moment, Vector second_moment) {
+  POSA_REQUIRE(t >= 0, "Adam: negative step count");
+  POSA_REQUIRE(first_moment.size() == second_moment.size(), "Adam: the two moments differ in size");
+  t_ = t;
+  m_ = std::move(first_moment);
+  v_ = std::move(second_moment);
+}
+
+void Adam::remap(const std::vector<Index>& from) {
+  Vector m = Vector::Zero(static_cast<Index>(from.size()));
+  Vector v = Vector::Zero(m.size());
+  for (Index p = 0; p < m.size(); ++p) {
+    const Index q = from[static_cast<size_t>(p)];
+    POSA_REQUIRE(q < m_.size(), "Adam: a moved parameter comes from outside the optimiser");
+    if (q < 0) continue;
+    m[p] = m_[q];
+    v[p] = v_[q];
+  }
+  m_ = std::move(m);
+  v_ = std::move(v);
+}
+
 void Adam::save(io::ByteWriter& out) const {
   out.put<std::int64_t>(t_);
   out.put_matrix(m_);

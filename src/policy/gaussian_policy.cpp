@@ -95,40 +95,131 @@ GaussianPolicyT<T>::GaussianPolicyT(const GaussianPolicyConfig& config, Partitio
   POSA_REQUIRE(partition_.num_dims() == config.act_dim,
                "policy partition covers " + std::to_string(partition_.num_dims()) +
                    " dims but the action has " + std::to_string(config.act_dim));
-  params_ = Vec::Zero(net_.num_params() + config.act_dim * config.act_dim);
   update_layout();
+  params_ = Vec::Zero(free_start_.back());
   if (!config.mean_factors.empty())
     mean_mask_ = factored_mask<T>(net_, config.mean_factors, config.obs_dim, config.act_dim);
 }
 
 template <class T>
-Eigen::Map<typename GaussianPolicyT<T>::Mat> GaussianPolicyT<T>::cov_params() {
-  return {params_.data() + net_.num_params(), act_dim(), act_dim()};
+Eigen::Map<typename GaussianPolicyT<T>::Vec> GaussianPolicyT<T>::log_std() {
+  return {params_.data() + net_.num_params(), act_dim()};
 }
 
 template <class T>
-Eigen::Map<const typename GaussianPolicyT<T>::Mat> GaussianPolicyT<T>::cov_params() const {
-  return {params_.data() + net_.num_params(), act_dim(), act_dim()};
+Eigen::Map<const typename GaussianPolicyT<T>::Vec> GaussianPolicyT<T>::log_std() const {
+  return {params_.data() + net_.num_params(), act_dim()};
 }
 
 template <class T>
 void GaussianPolicyT<T>::update_layout() {
+  const bool block = config_.covariance == Covariance::kBlock;
   order_.clear();
   block_start_.assign(1, 0);
   packed_start_.assign(1, 0);
+  free_start_.assign(1, net_.num_params() + act_dim());
+  dim_pos_.assign(static_cast<size_t>(act_dim()), 0);
   for (const auto& dims : partition_.blocks()) {
     const auto n = static_cast<Index>(dims.size());
     order_.insert(order_.end(), dims.begin(), dims.end());
     block_start_.push_back(block_start_.back() + n);
     packed_start_.push_back(packed_start_.back() + n * n);
+    free_start_.push_back(free_start_.back() + (block ? n * (n - 1) / 2 : 0));
+    for (Index r = 0; r < n; ++r) dim_pos_[static_cast<size_t>(dims[static_cast<size_t>(r)])] = r;
   }
 }
 
 template <class T>
+Index GaussianPolicyT<T>::free_index(int k, Index i, Index j) const {
+  const auto n = static_cast<Index>(partition_.block(k).size());
+  // Column j of the strict lower triangle holds n - 1 - j entries.
+  return free_start_[static_cast<size_t>(k)] + j * n - j * (j + 1) / 2 + (i - j - 1);
+}
+
+template <class T>
+Index GaussianPolicyT<T>::param_index(Index i, Index j) const {
+  POSA_REQUIRE(i >= 0 && i < act_dim() && j >= 0 && j < act_dim(),
+               "policy covariance entry (" + std::to_string(i) + ", " + std::to_string(j) +
+                   ") is outside " + std::to_string(act_dim()) + "x" + std::to_string(act_dim()));
+  if (i == j) return net_.num_params() + i;
+  if (!is_free(i, j)) return -1;
+  return free_index(partition_.block_of(static_cast<int>(i)), dim_pos_[static_cast<size_t>(i)],
+                    dim_pos_[static_cast<size_t>(j)]);
+}
+
+template <class T>
+template <class F>
+void GaussianPolicyT<T>::for_each_cov_param(F&& f) const {
+  const Index net = net_.num_params();
+  for (Index i = 0; i < act_dim(); ++i) f(i, i, net + i);
+  if (config_.covariance == Covariance::kDiag) return;
+  for (int k = 0; k < partition_.num_blocks(); ++k) {
+    const auto& dims = partition_.block(k);
+    Index p = free_start_[static_cast<size_t>(k)];
+    for (size_t j = 0; j < dims.size(); ++j)
+      for (size_t i = j + 1; i < dims.size(); ++i) f(Index{dims[i]}, Index{dims[j]}, p++);
+  }
+}
+
+template <class T>
+std::vector<Index> GaussianPolicyT<T>::param_map_to(const GaussianPolicyT& other) const {
+  const Index net = net_.num_params();
+  POSA_REQUIRE(other.act_dim() == act_dim() && other.mean_network().num_params() == net,
+               "policy parameter map: the two policies differ in their mean network or action");
+  std::vector<Index> map(static_cast<size_t>(num_params()));
+  for (Index p = 0; p < net; ++p) map[static_cast<size_t>(p)] = p;
+  for_each_cov_param(
+      [&](Index i, Index j, Index p) { map[static_cast<size_t>(p)] = other.param_index(i, j); });
+  return map;
+}
+
+template <class T>
+typename GaussianPolicyT<T>::Mat GaussianPolicyT<T>::cov_matrix() const {
+  Mat c = Mat::Zero(act_dim(), act_dim());
+  for_each_cov_param([&](Index i, Index j, Index p) { c(i, j) = params_[p]; });
+  return c;
+}
+
+template <class T>
+void GaussianPolicyT<T>::set_cov_matrix(const Eigen::Ref<const Mat>& c) {
+  POSA_REQUIRE(c.rows() == act_dim() && c.cols() == act_dim(),
+               "policy covariance matrix is " + std::to_string(c.rows()) + "x" +
+                   std::to_string(c.cols()) + ", expected " + std::to_string(act_dim()) + "x" +
+                   std::to_string(act_dim()));
+  for_each_cov_param([&](Index i, Index j, Index p) { params_[p] = c(i, j); });
+}
+
+template <class T>
+typename GaussianPolicyT<T>::Vec GaussianPolicyT<T>::full_layout(
+    const Eigen::Ref<const Vec>& compact) const {
+  POSA_REQUIRE(compact.size() == num_params(),
+               "policy parameter vector has " + std::to_string(compact.size()) +
+                   " values, expected " + std::to_string(num_params()));
+  const Index net = net_.num_params(), m = act_dim();
+  Vec full = Vec::Zero(net + m * m);
+  full.head(net) = compact.head(net);
+  for_each_cov_param([&](Index i, Index j, Index p) { full[net + j * m + i] = compact[p]; });
+  return full;
+}
+
+template <class T>
+typename GaussianPolicyT<T>::Vec GaussianPolicyT<T>::compact_layout(
+    const Eigen::Ref<const Vec>& full) const {
+  const Index net = net_.num_params(), m = act_dim();
+  POSA_REQUIRE(full.size() == net + m * m, "policy vector in the m x m layout has " +
+                                               std::to_string(full.size()) + " values, expected " +
+                                               std::to_string(net + m * m));
+  Vec compact(num_params());
+  compact.head(net) = full.head(net);
+  for_each_cov_param([&](Index i, Index j, Index p) { compact[p] = full[net + j * m + i]; });
+  return compact;
+}
+
+template <class T>
 void GaussianPolicyT<T>::pack_factor(Vec& packed) const {
-  const auto c = cov_params();
+  const auto log_l = log_std();
   if (config_.covariance == Covariance::kDiag) {
-    packed = c.diagonal().array().exp().matrix();
+    packed = log_l.array().exp().matrix();
     return;
   }
   packed.resize(packed_start_.back());
@@ -136,11 +227,11 @@ void GaussianPolicyT<T>::pack_factor(Vec& packed) const {
     const auto& dims = partition_.block(k);
     const auto n = static_cast<Index>(dims.size());
     Eigen::Map<Mat> lk(packed.data() + packed_start_[static_cast<size_t>(k)], n, n);
+    const T* free = params_.data() + free_start_[static_cast<size_t>(k)];
     for (Index j = 0; j < n; ++j) {
-      const int dj = dims[static_cast<size_t>(j)];
       for (Index i = 0; i < j; ++i) lk(i, j) = T(0);
-      lk(j, j) = std::exp(c(dj, dj));
-      for (Index i = j + 1; i < n; ++i) lk(i, j) = c(dims[static_cast<size_t>(i)], dj);
+      lk(j, j) = std::exp(log_l(dims[static_cast<size_t>(j)]));
+      for (Index i = j + 1; i < n; ++i) lk(i, j) = *free++;
     }
   }
 }
@@ -173,14 +264,15 @@ void GaussianPolicyT<T>::solve_rows(const Vec& packed, Mat& rows, bool transpose
 }
 
 template <class T>
-void GaussianPolicyT<T>::add_factor_gradient(const Mat& u_rows, const Mat& v_rows, T* grad_c,
+void GaussianPolicyT<T>::add_factor_gradient(const Mat& u_rows, const Mat& v_rows, T* grad,
                                              Mat& block_grad) const {
   const Index m = act_dim();
-  const auto c = cov_params();
-  Eigen::Map<Mat> g(grad_c, m, m);
+  const auto log_l = log_std();
+  T* g_log_l = grad + net_.num_params();
   // d(log L_ii): dJ/dL_ii L_ii.
   if (config_.covariance == Covariance::kDiag) {
-    for (Index i = 0; i < m; ++i) g(i, i) += u_rows.row(i).dot(v_rows.row(i)) * std::exp(c(i, i));
+    for (Index i = 0; i < m; ++i)
+      g_log_l[i] += u_rows.row(i).dot(v_rows.row(i)) * std::exp(log_l(i));
     return;
   }
   // A block this large takes its n x n products from one matrix product, a
@@ -190,22 +282,22 @@ void GaussianPolicyT<T>::add_factor_gradient(const Mat& u_rows, const Mat& v_row
     const auto& dims = partition_.block(k);
     const auto n = static_cast<Index>(dims.size());
     const Index start = block_start_[static_cast<size_t>(k)];
+    T* g_free = grad + free_start_[static_cast<size_t>(k)];
     if (n >= kProductFrom) {
       block_grad.resize(n, n);
       block_grad.noalias() = u_rows.middleRows(start, n) * v_rows.middleRows(start, n).transpose();
       for (Index j = 0; j < n; ++j) {
         const int dj = dims[static_cast<size_t>(j)];
-        g(dj, dj) += block_grad(j, j) * std::exp(c(dj, dj));
-        for (Index i = j + 1; i < n; ++i) g(dims[static_cast<size_t>(i)], dj) += block_grad(i, j);
+        g_log_l[dj] += block_grad(j, j) * std::exp(log_l(dj));
+        for (Index i = j + 1; i < n; ++i) *g_free++ += block_grad(i, j);
       }
       continue;
     }
     for (Index j = 0; j < n; ++j) {
       const int dj = dims[static_cast<size_t>(j)];
       const auto vj = v_rows.row(start + j);
-      g(dj, dj) += u_rows.row(start + j).dot(vj) * std::exp(c(dj, dj));
-      for (Index i = j + 1; i < n; ++i)
-        g(dims[static_cast<size_t>(i)], dj) += u_rows.row(start + i).dot(vj);
+      g_log_l[dj] += u_rows.row(start + j).dot(vj) * std::exp(log_l(dj));
+      for (Index i = j + 1; i < n; ++i) *g_free++ += u_rows.row(start + i).dot(vj);
     }
   }
 }
@@ -215,42 +307,32 @@ void GaussianPolicyT<T>::init(Rng& rng) {
   net_.init_orthogonal(params_.data(), rng, static_cast<T>(config_.hidden_gain),
                        static_cast<T>(config_.output_gain));
   if (mean_mask_.size() > 0) mask_preserving_row_norms(net_, mean_mask_, params_.data());
-  auto c = cov_params();
-  c.setZero();
-  c.diagonal().setConstant(static_cast<T>(config_.init_log_std));
+  params_.tail(num_params() - net_.num_params()).setZero();
+  log_std().setConstant(static_cast<T>(config_.init_log_std));
 }
 
 template <class T>
-void GaussianPolicyT<T>::set_partition(const Partition& partition) {
+void GaussianPolicyT<T>::set_partition(const Partition& partition, std::vector<Index>* moved) {
   POSA_REQUIRE(partition.num_dims() == act_dim(),
                "new partition covers " + std::to_string(partition.num_dims()) +
                    " dims but the action has " + std::to_string(act_dim()));
-  // Remap L, not C: an off-diagonal C entry that was not free under the old
-  // partition is not part of L (L_ij = 0 there) even if it holds a stale
-  // value (e.g. left by optimiser momentum after an earlier split), so it
-  // must come back as zero when the new partition frees it.
-  const Partition old = partition_;
+  const GaussianPolicyT old = *this;
   partition_ = partition;
   update_layout();
-  auto c = cov_params();
-  const Index m = act_dim();
-  for (Index j = 0; j < m; ++j)
-    for (Index i = 0; i < m; ++i)
-      if (i != j && (!is_free(i, j) || !old.same_block(static_cast<int>(i), static_cast<int>(j))))
-        c(i, j) = T(0);
+  params_.resize(free_start_.back());
+  const std::vector<Index> from = param_map_to(old);
+  for (Index p = 0; p < num_params(); ++p) {
+    const Index q = from[static_cast<size_t>(p)];
+    params_[p] = q >= 0 ? old.params_[q] : T(0);
+  }
+  if (moved != nullptr) *moved = from;
 }
 
 template <class T>
 void GaussianPolicyT<T>::factor(Mat& out) const {
-  const auto c = cov_params();
-  const Index m = act_dim();
-  out.setZero(m, m);
-  for (Index j = 0; j < m; ++j) {
-    out(j, j) = std::exp(c(j, j));
-    if (config_.covariance == Covariance::kBlock)
-      for (int i : partition_.block(partition_.block_of(static_cast<int>(j))))
-        if (i > j) out(i, j) = c(i, j);
-  }
+  out.setZero(act_dim(), act_dim());
+  for_each_cov_param(
+      [&](Index i, Index j, Index p) { out(i, j) = i == j ? std::exp(params_[p]) : params_[p]; });
 }
 
 template <class T>
@@ -324,13 +406,13 @@ void GaussianPolicyT<T>::log_prob_blocks(const Eigen::Ref<const Mat>& obs,
     solve_rows(ws.packed, ws.z_rows, false);
     scatter_rows(ws.z_rows, ws.z);
   }
-  const auto c = cov_params();
+  const auto log_l = log_std();
   const int num_blocks = partition_.num_blocks();
   out.resize(num_blocks, obs.cols());
   for (int k = 0; k < num_blocks; ++k) {
     const auto& dims = partition_.block(k);
     T log_det = T(0);
-    for (int d : dims) log_det += c(d, d);
+    for (int d : dims) log_det += log_l(d);
     const T constant = -log_det - T(0.5) * static_cast<T>(dims.size() * kLog2Pi);
     for (Index b = 0; b < obs.cols(); ++b) {
       T sq = T(0);
@@ -351,8 +433,7 @@ void GaussianPolicyT<T>::log_prob(const Eigen::Ref<const Mat>& obs,
 
 template <class T>
 T GaussianPolicyT<T>::entropy() const {
-  const auto c = cov_params();
-  return c.diagonal().sum() + T(0.5) * static_cast<T>(act_dim()) * static_cast<T>(1.0 + kLog2Pi);
+  return log_std().sum() + T(0.5) * static_cast<T>(act_dim()) * static_cast<T>(1.0 + kLog2Pi);
 }
 
 template <class T>
@@ -362,7 +443,7 @@ void GaussianPolicyT<T>::backward(const Eigen::Ref<const Mat>& obs, Workspace& w
   const Index batch = obs.cols();
   POSA_REQUIRE(ws.mean.cols() == batch, "policy backward called without a matching forward pass");
   ws.grad_mean.setZero(m, batch);
-  Eigen::Map<Mat> grad_c(grad + net_.num_params(), m, m);
+  T* grad_log_l = grad + net_.num_params();
   const bool diag = config_.covariance == Covariance::kDiag;
   if (up.log_prob != nullptr) {
     POSA_REQUIRE(up.log_prob->rows() == partition_.num_blocks() && up.log_prob->cols() == batch,
@@ -375,12 +456,12 @@ void GaussianPolicyT<T>::backward(const Eigen::Ref<const Mat>& obs, Workspace& w
     for (Index i = 0; i < m; ++i) {
       const int k = partition_.block_of(static_cast<int>(i));
       ws.weighted.row(i) = up.log_prob->row(k).cwiseProduct(ws.z.row(i));
-      grad_c(i, i) -= up.log_prob->row(k).sum();
+      grad_log_l[i] -= up.log_prob->row(k).sum();
     }
     if (diag) {
       ws.weighted.array().colwise() /= ws.packed.array();
       ws.grad_mean += ws.weighted;
-      add_factor_gradient(ws.weighted, ws.z, grad_c.data(), ws.block_grad);
+      add_factor_gradient(ws.weighted, ws.z, grad, ws.block_grad);
     } else {
       POSA_REQUIRE(ws.z_rows.cols() == batch,
                    "policy backward needs the preceding log_prob_blocks()");
@@ -388,7 +469,7 @@ void GaussianPolicyT<T>::backward(const Eigen::Ref<const Mat>& obs, Workspace& w
       solve_rows(ws.packed, ws.rows, true);
       scatter_rows(ws.rows, ws.weighted);
       ws.grad_mean += ws.weighted;
-      add_factor_gradient(ws.rows, ws.z_rows, grad_c.data(), ws.block_grad);
+      add_factor_gradient(ws.rows, ws.z_rows, grad, ws.block_grad);
     }
   }
   if (up.reparam != nullptr) {
@@ -398,15 +479,15 @@ void GaussianPolicyT<T>::backward(const Eigen::Ref<const Mat>& obs, Workspace& w
                  "reparameterised gradient and xi must be act_dim x batch");
     ws.grad_mean += *up.reparam;
     if (diag) {
-      add_factor_gradient(*up.reparam, *up.xi, grad_c.data(), ws.block_grad);
+      add_factor_gradient(*up.reparam, *up.xi, grad, ws.block_grad);
     } else {
       gather_rows(*up.reparam, ws.rows);
       gather_rows(*up.xi, ws.rows_out);
-      add_factor_gradient(ws.rows, ws.rows_out, grad_c.data(), ws.block_grad);
+      add_factor_gradient(ws.rows, ws.rows_out, grad, ws.block_grad);
     }
   }
   // The entropy's gradient: dH/d(log L_ii) = 1.
-  for (Index i = 0; i < m; ++i) grad_c(i, i) += up.entropy;
+  for (Index i = 0; i < m; ++i) grad_log_l[i] += up.entropy;
   net_.backward(params_.data(), obs, ws.net, ws.grad_mean, grad);
   if (mean_mask_.size() > 0) {
     Eigen::Map<Vec> g(grad, mean_mask_.size());
@@ -441,7 +522,7 @@ void GaussianPolicyT<T>::save(io::ByteWriter& out) const {
   out.put_string(covariance_name(config_.covariance));
   out.put_string(partition_.to_string());
   net_.save(out, params_.data());
-  out.put_matrix(cov_params());
+  out.put_matrix(cov_matrix());
 }
 
 template <class T>
@@ -455,14 +536,12 @@ void GaussianPolicyT<T>::load(io::ByteReader& in) {
   POSA_REQUIRE(cov == covariance_name(config_.covariance),
                in.what() + ": policy covariance '" + cov + "' differs from '" +
                    covariance_name(config_.covariance) + "'");
-  Partition partition = Partition::parse(static_cast<int>(act), in.get_string());
-  Vec params = params_;
-  net_.load(in, params.data());
-  Eigen::Map<Mat>(params.data() + net_.num_params(), act_dim(), act_dim()) =
-      in.get_matrix<T>(act_dim(), act_dim(), "policy covariance");
-  partition_ = std::move(partition);
-  params_ = std::move(params);
-  update_layout();
+  GaussianPolicyT loaded(config_, Partition::parse(static_cast<int>(act), in.get_string()));
+  loaded.params_.head(net_.num_params()) = params_.head(net_.num_params());
+  net_.load(in, loaded.params_.data());
+  // The m x m C of every checkpoint; entries that are not free are not read.
+  loaded.set_cov_matrix(in.get_matrix<T>(act_dim(), act_dim(), "policy covariance"));
+  *this = std::move(loaded);
 }
 
 template class GaussianPolicyT<float>;

@@ -3,6 +3,7 @@
 // vector, and global gradient-norm clipping across several vectors.
 
 #include <initializer_list>
+#include <vector>
 
 #include "posa/core/types.hpp"
 
@@ -33,6 +34,13 @@ class Adam {
   [[nodiscard]] long steps() const { return t_; }
   [[nodiscard]] const Vector& first_moment() const { return m_; }
   [[nodiscard]] const Vector& second_moment() const { return v_; }
+
+  // The state as a whole, for an owner that keeps it in another layout:
+  // moments of one size (the optimiser's new size), step count t >= 0.
+  void set_state(long t, Vector first_moment, Vector second_moment);
+  // The moments follow their parameters to a new layout: entry p of the
+  // new moments is entry from[p] of the old ones, or zero when from[p] < 0.
+  void remap(const std::vector<Index>& from);
 
   void save(io::ByteWriter& out) const;
   void load(io::ByteReader& in);

@@ -7,19 +7,28 @@
 //     and log pi(a|s) = sum_k log pi_k(a_{B_k}|s);
 //   - `diag`: L diagonal; `block`: full lower triangle inside each block.
 //
-// Parameters form one flat vector [mean network | covariance], the
-// covariance part an m x m column-major matrix C with C_ii = log L_ii,
+// The covariance is written as the m x m matrix C with C_ii = log L_ii,
 // C_ij = L_ij for the free entries (i > j, same block, `block` only) and
-// zero elsewhere. Keeping the full m x m layout means a partition change
-// never moves a parameter, so optimiser state stays aligned.
+// zero elsewhere. Parameters form one flat vector that holds only what is
+// free:
+//   [mean network | log L_ii (m) | free entries of L]
+// with the free entries block by block (blocks in the partition's order),
+// each block's strict lower triangle column by column in its dims' order.
+// So there are m + sum_k |B_k| (|B_k| - 1) / 2 covariance parameters, not
+// m^2: 1,400 instead of 10^6 at m = 1000 with blocks of 5, which the
+// optimiser, the gradient's norm and every all-reduce would otherwise walk
+// each minibatch. A partition change moves parameters: set_partition()
+// says where each came from, for the optimiser's moments. Checkpoints keep
+// C as an m x m matrix (cov_matrix(), full_layout()).
 //
-// The work on L never touches the m x m matrix: sampling, the whitening
-// solve and the gradient run block by block on the rows of a batch taken
-// in block order, O(sum_k |B_k|^2) per sample (O(m) for `diag`), not
-// O(m^2). At m = 1000 with 200 blocks that is 5,000 instead of 500,000
+// The work on L never touches an m x m matrix either: sampling, the
+// whitening solve and the gradient run block by block on the rows of a
+// batch taken in block order, O(sum_k |B_k|^2) per sample (O(m) for
+// `diag`). At m = 1000 with 200 blocks that is 5,000 instead of 500,000
 // multiply-adds per sample and solve.
 
 #include <string>
+#include <vector>
 
 #include "posa/core/enum_names.hpp"
 #include "posa/core/rng.hpp"
@@ -112,9 +121,27 @@ class GaussianPolicyT {
   [[nodiscard]] Index num_params() const { return params_.size(); }
   Vec& params() { return params_; }
   [[nodiscard]] const Vec& params() const { return params_; }
-  // The covariance block C of the flat parameters (act_dim x act_dim).
-  Eigen::Map<Mat> cov_params();
-  [[nodiscard]] Eigen::Map<const Mat> cov_params() const;
+  // The log L_ii of the flat parameters (act_dim values).
+  Eigen::Map<Vec> log_std();
+  [[nodiscard]] Eigen::Map<const Vec> log_std() const;
+  // C (act_dim x act_dim): log L_ii on the diagonal, the free entries of L,
+  // zero elsewhere.
+  [[nodiscard]] Mat cov_matrix() const;
+  // Sets the diagonal and the free entries of C from c (act_dim x
+  // act_dim); c's other entries are not parameters and are not read.
+  void set_cov_matrix(const Eigen::Ref<const Mat>& c);
+  // The index in params() of C(i, j): the diagonal, a free entry, or -1.
+  [[nodiscard]] Index param_index(Index i, Index j) const;
+  // For each parameter of this policy its index in `other` (a policy of
+  // the same mean network and act_dim), or -1 where other has no such
+  // parameter (a covariance entry free here and not there).
+  [[nodiscard]] std::vector<Index> param_map_to(const GaussianPolicyT& other) const;
+  // A vector of num_params() values (the parameters, a gradient or an
+  // optimiser moment) in the layout [mean network | C, m x m column-major]
+  // with zero at C's non-free entries, and back (the non-free entries are
+  // not read): the layout checkpoints keep.
+  [[nodiscard]] Vec full_layout(const Eigen::Ref<const Vec>& compact) const;
+  [[nodiscard]] Vec compact_layout(const Eigen::Ref<const Vec>& full) const;
   // Whether C(i, j) (i != j) is a free parameter under the current partition.
   [[nodiscard]] bool is_free(Index i, Index j) const {
     return config_.covariance == Covariance::kBlock && i > j &&
@@ -129,9 +156,11 @@ class GaussianPolicyT {
   // each row rescaled to the norm it had before the mask.
   void init(Rng& rng);
 
-  // Changes the partition: entries of L that now cross blocks are set to
-  // zero, the rest are kept (docs/ESTIMATORS.md).
-  void set_partition(const Partition& partition);
+  // Changes the partition: entries of L that now cross blocks are dropped,
+  // those in a block before and after are kept, the newly free ones start
+  // at zero (docs/ESTIMATORS.md). With `moved`, (*moved)[p] is the index
+  // before the change of the parameter now at p, or -1 for a new one.
+  void set_partition(const Partition& partition, std::vector<Index>* moved = nullptr);
 
   // The factor L (act_dim x act_dim).
   [[nodiscard]] Mat factor() const;
@@ -172,15 +201,21 @@ class GaussianPolicyT {
 
  private:
   void update_layout();
+  // Index in params() of the free entry (i, j), i > j, of block k's L_k.
+  [[nodiscard]] Index free_index(int k, Index i, Index j) const;
+  // f(i, j, p) for each covariance parameter: C(i, j) is params()[p].
+  template <class F>
+  void for_each_cov_param(F&& f) const;
   void pack_factor(Vec& packed) const;
   // Rows of x (act_dim x batch) in block order into `rows`, and back.
   void gather_rows(const Eigen::Ref<const Mat>& x, Mat& rows) const;
   void scatter_rows(const Mat& rows, Eigen::Ref<Mat> x) const;
   // x = L^{-1} x or x = L^{-T} x with x's rows in block order (`block`).
   void solve_rows(const Vec& packed, Mat& rows, bool transpose) const;
-  // dJ/dC += the free and diagonal entries of dJ/dL = u v^T, with u and v
-  // act_dim x batch (rows in block order for `block`, else in dim order).
-  void add_factor_gradient(const Mat& u_rows, const Mat& v_rows, T* grad_c, Mat& block_grad) const;
+  // grad (num_params() values) += the covariance parameters' part of
+  // dJ/dL = u v^T, with u and v act_dim x batch (rows in block order for
+  // `block`, else in dim order).
+  void add_factor_gradient(const Mat& u_rows, const Mat& v_rows, T* grad, Mat& block_grad) const;
 
   GaussianPolicyConfig config_;
   Partition partition_;
@@ -188,10 +223,13 @@ class GaussianPolicyT {
   Vec params_;
   Vec mean_mask_;  // see mean_mask()
   // The block order: order_[block_start_[k] + r] is dim r of block k, and
-  // L_k starts at packed_start_[k] in a packed factor.
+  // L_k starts at packed_start_[k] in a packed factor; block k's free
+  // entries start at free_start_[k] in params().
   std::vector<int> order_;
   std::vector<Index> block_start_;
   std::vector<Index> packed_start_;
+  std::vector<Index> free_start_;
+  std::vector<Index> dim_pos_;  // dim_pos_[d]: d's position inside its block
 };
 
 using GaussianPolicy = GaussianPolicyT<Scalar>;
