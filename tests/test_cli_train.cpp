@@ -265,6 +265,17 @@ TEST(CliBench, JsonHasTheDocumentedKeys) {
   EXPECT_NE(run_cli("bench --env Nope-v0").exit_code, 0);
 }
 
+TEST(CliBench, LargeAddsTheTasksOfAThousandActionDims) {
+  const auto r = run_cli(
+      "bench --json --large --env Quadratic-m4-k2 --seconds 0.05 --envs 2 --train-iterations 0");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const auto j = nlohmann::json::parse(r.output);
+  std::vector<std::string> ids;
+  for (const auto& t : j["tasks"]) ids.push_back(t["env"]);
+  EXPECT_EQ(
+      ids, (std::vector<std::string>{"Quadratic-m4-k2", "PointMass-n500", "Quadratic-m1000-k200"}));
+}
+
 // Every settings file of configs/ is read and accepted by train (the
 // command line's flags override the file: a tiny run of its settings).
 const fs::path kConfigs = fs::path(POSA_TEST_DATA_DIR) / ".." / ".." / "configs";

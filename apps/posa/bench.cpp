@@ -34,8 +34,12 @@ struct BenchOptions {
   std::string train_config;  // settings of the end-to-end runs (default: posa's)
   int train_threads = 2;
   bool update = false;
+  bool large = false;
   UpdateBenchOptions update_grid;
 };
+
+// The tasks of --large: a thousand action dims each.
+const std::vector<std::string> kLargeTasks = {"PointMass-n500", "Quadratic-m1000-k200"};
 
 // The machines posa is benchmarked on share their cores: the speed of a
 // core drifts by tens of percent within seconds. A ratio of two rates is
@@ -122,7 +126,9 @@ class VecEnvStepper {
 
 // End-to-end training (default: posa's settings, 2 threads): rollouts,
 // advantages, baselines and the full update (and for asdg the critic fit
-// and the partition step). The first iteration is a warm-up.
+// and the partition step). The first iteration is a warm-up, and so are a
+// learned partition's iterations before it forms (K = 1, the partition's
+// own warm-up): the figures are those of the run the method is for.
 class TrainingRun {
  public:
   TrainingRun(const std::string& id, const std::string& estimator, const BenchOptions& opt) {
@@ -132,10 +138,14 @@ class TrainingRun {
     c.env = id;
     c.estimator = estimator::parse_preset(estimator);
     c.threads = opt.train_threads;
-    c.steps = static_cast<long>(c.steps_per_iteration) * (iterations + 1);
+    const bool learned = c.estimator == estimator::Preset::kAsdg;
+    const int settle = learned ? c.partition_warmup + c.partition_patience : 0;
+    c.steps = static_cast<long>(c.steps_per_iteration) * (iterations + 1 + settle);
     batch_ = c.batch_size();
     trainer_ = std::make_unique<algo::Trainer>(c);
     trainer_->iterate();
+    for (int i = 0; i < settle && trainer_->policy().partition().num_blocks() == 1; ++i)
+      trainer_->iterate();
   }
   // Steps per second of one timed iteration.
   double iterate() {
@@ -236,6 +246,7 @@ int run_bench(const BenchOptions& opt) {
     return run_update_bench(u);
   }
   std::vector<std::string> ids = opt.envs;
+  if (opt.large) ids.insert(ids.end(), kLargeTasks.begin(), kLargeTasks.end());
   if (ids.empty())
     ids = {"Hopper-v4", "Walker2d-v4", "HalfCheetah-v4",
            "Ant-v4",    "Humanoid-v4", "Quadratic-m40-k8"};
@@ -339,6 +350,9 @@ void register_bench(CLI::App& app) {
       ->check(CLI::ExistingFile);
   sub->add_option("--train-threads", opt->train_threads, "Threads of the end-to-end runs")
       ->check(CLI::Range(1, 256));
+  sub->add_flag("--large", opt->large,
+                "Add the tasks of 1,000 action dims (PointMass-n500, Quadratic-m1000-k200) to "
+                "--env's, or measure them alone");
   sub->add_flag("--update", opt->update,
                 "Instead: the update's FLOP rates for 64 and 256 wide networks and minibatches "
                 "of 64 to 4096, beside a measured matrix-product peak (on the first --env, "
