@@ -21,11 +21,12 @@
 // says where each came from, for the optimiser's moments. Checkpoints keep
 // C as an m x m matrix (cov_matrix(), full_layout()).
 //
-// The work on L never touches an m x m matrix either: sampling, the
-// whitening solve and the gradient run block by block on the rows of a
-// batch taken in block order, O(sum_k |B_k|^2) per sample (O(m) for
-// `diag`). At m = 1000 with 200 blocks that is 5,000 instead of 500,000
-// multiply-adds per sample and solve.
+// The work on L does not build the m x m factor either (only factor()
+// does): sampling, the whitening solve and the gradient run block by block
+// on the rows of a batch taken in block order, with the blocks' factors
+// packed, O(sum_k |B_k|^2) per sample (O(m) for `diag`). At m = 1000 with
+// 200 blocks that is 5,000 instead of 500,000 multiply-adds per sample and
+// solve.
 
 #include <string>
 #include <vector>
