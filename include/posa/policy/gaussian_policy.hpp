@@ -15,7 +15,7 @@
 // with the free entries block by block (blocks in the partition's order),
 // each block's strict lower triangle column by column in its dims' order.
 // So there are m + sum_k |B_k| (|B_k| - 1) / 2 covariance parameters, not
-// m^2: 1,400 instead of 10^6 at m = 1000 with blocks of 5, which the
+// m^2: 3,000 instead of 10^6 at m = 1000 with blocks of 5, which the
 // optimiser, the gradient's norm and every all-reduce would otherwise walk
 // each minibatch. A partition change moves parameters: set_partition()
 // says where each came from, for the optimiser's moments. Checkpoints keep
@@ -25,8 +25,8 @@
 // does): sampling, the whitening solve and the gradient run block by block
 // on the rows of a batch taken in block order, with the blocks' factors
 // packed, O(sum_k |B_k|^2) per sample (O(m) for `diag`). At m = 1000 with
-// 200 blocks that is 5,000 instead of 500,000 multiply-adds per sample and
-// solve.
+// 200 blocks of 5 a triangular product or solve is 2,500 instead of
+// 500,000 multiply-adds per sample.
 
 #include <string>
 #include <vector>
