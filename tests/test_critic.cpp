@@ -20,6 +20,7 @@
 #include "error_matchers.hpp"
 #include "posa/core/error.hpp"
 #include "posa/core/rng.hpp"
+#include "posa/core/thread_pool.hpp"
 #include "posa/critic/wide_deep.hpp"
 #include "posa/io/bytes.hpp"
 #include "posa/nn/adam.hpp"
@@ -211,20 +212,24 @@ TEST(CriticForward, MatchesTheTermByTermDefinition) {
 // The Rao-Blackwell block values in closed form against one forward pass
 // per block with that block's dims set to the mean, for partitions of one
 // block, of singletons and of uneven blocks, through a deep net of one and
-// of two hidden layers.
+// of two hidden layers, on a batch of a few columns and on one that spans
+// several of the deep net's column chunks (the last one partial).
 TEST(CriticBlockValues, AreForwardPassesWithTheBlockAtTheMean) {
   using Blocks = std::vector<std::vector<int>>;
+  const Index wide_batch = 2 * CriticD::kBlockValueChunk + 37;
+  ThreadPool pool(2);
   for (Activation act_fn : {Activation::kTanh, Activation::kRelu})
     for (const std::vector<Index>& deep : {std::vector<Index>{7}, std::vector<Index>{7, 5}})
-      for (const auto& [m, k] : std::vector<std::pair<Index, Index>>{{1, 1}, {3, 2}, {7, 4}}) {
+      for (const auto& [m, k, cols] : std::vector<std::tuple<Index, Index, Index>>{
+               {1, 1, 9}, {3, 2, 9}, {7, 4, 9}, {7, 4, wide_batch}}) {
         WideDeepConfig config = small_config(m, k, act_fn);
         config.deep_hidden = deep;
         const CriticD critic(config);
         Rng rng(30 + static_cast<std::uint64_t>(m));
         const VectorD p = random_params(critic, rng);
-        const MatrixD obs = random_matrix(4, 9, rng);
-        const MatrixD act = random_matrix(m, 9, rng, 1.5);
-        const MatrixD mean = random_matrix(m, 9, rng);
+        const MatrixD obs = random_matrix(4, cols, rng);
+        const MatrixD act = random_matrix(m, cols, rng, 1.5);
+        const MatrixD mean = random_matrix(m, cols, rng);
         std::vector<Blocks> partitions{{{}}, {}};
         for (int i = 0; i < m; ++i) {
           partitions[0][0].push_back(i);
@@ -236,7 +241,11 @@ TEST(CriticBlockValues, AreForwardPassesWithTheBlockAtTheMean) {
           MatrixD out;
           critic.block_mean_values(p.data(), obs, act, mean, blocks, cache, out);
           ASSERT_EQ(out.rows(), static_cast<Index>(blocks.size()));
-          ASSERT_EQ(out.cols(), 9);
+          ASSERT_EQ(out.cols(), cols);
+          // On two threads, a chunk of columns a task: the same values, bit for bit.
+          MatrixD threaded;
+          critic.block_mean_values(p.data(), obs, act, mean, blocks, cache, threaded, &pool);
+          EXPECT_EQ(threaded, out);
           for (size_t j = 0; j < blocks.size(); ++j) {
             MatrixD moved = act;
             for (int i : blocks[j]) moved.row(i) = mean.row(i);
@@ -634,17 +643,19 @@ TEST(CriticInteraction, AccumulatesAbsoluteOffDiagonalOverTheBatch) {
 }
 
 TEST(CriticInteraction, AccumulatedSumIsBeta1TimesTheSumOfVVt) {
-  // 150 samples: two full chunks of the matrix products and a partial one.
+  // Two full chunks of the rank updates and a partial one.
+  const Index samples = 2 * CriticD::kInteractionChunk + 22;
   const CriticD critic(small_config(5, 3, Activation::kTanh));
   Rng rng(15);
   const VectorD p = random_params(critic, rng);
-  const MatrixD obs = random_matrix(4, 150, rng), act = random_matrix(5, 150, rng);
+  const MatrixD obs = random_matrix(4, samples, rng), act = random_matrix(5, samples, rng);
   const Reference ref = reference(critic, p, obs, act);
   CriticD::Cache cache;
   critic.forward(p.data(), obs, act, cache);
   const MatrixD half = random_matrix(5, 5, rng);
   const MatrixD start = half + half.transpose();
-  MatrixD sum = start, chunk;
+  MatrixD sum = start;
+  CriticD::InteractionScratch chunk;
   critic.accumulate_interaction(p.data(), cache, sum, chunk);
   MatrixD expected = start;
   for (const MatrixD& vvt : ref.vvt) expected += p[critic.num_params() - 2] * vvt;

@@ -85,6 +85,7 @@ CriticWork::CriticWork(const RunSpec& spec, const CriticState& critic, Workers& 
       block_scale(VectorD::Zero(critic.model.net.act_dim())) {
   fitter.use_pool(&workers.envs.pool());
   fitter.use_communicator(&workers.comm);
+  q.use_pool(&workers.envs.pool());
 }
 
 void check_finite(long iteration, const char* what, double value) {

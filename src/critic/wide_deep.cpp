@@ -153,15 +153,77 @@ void WideDeepCriticT<T>::block_mean_values(const T* params, const Eigen::Ref<con
                                            const Eigen::Ref<const Mat>& act,
                                            const Eigen::Ref<const Mat>& mean,
                                            const std::vector<std::vector<int>>& blocks, Cache& c,
-                                           Mat& out) const {
-  const Index n = obs_dim(), m = act_dim(), k = n_fm(), batch = obs.cols();
+                                           Mat& out, ThreadPool* pool) const {
+  const Index n = obs_dim(), m = act_dim(), batch = obs.cols();
   POSA_REQUIRE(obs.rows() == n && act.rows() == m && mean.rows() == m && act.cols() == batch &&
                    mean.cols() == batch,
                "critic block values: observations, actions and means disagree in size");
-  const T beta1 = params[num_params() - 2];
-  const T beta2 = params[num_params() - 1];
   const T* deep_params = params + state_net_.num_params();
   const Mat& heads = state_net_.forward(params, obs, c.state_net);
+  out.resize(static_cast<Index>(blocks.size()), batch);
+  batch_wide_terms(heads, act, c);
+  // The deep net's first pre-activation on [s; a]; a block's moves it by
+  // W_0's columns of its dims times their change. Then a chunk of columns
+  // is a task: its wide values, and the deep net's upper layers for each
+  // block. Each task writes its own columns of out, so the result does not
+  // depend on the threads.
+  const auto w_first = deep_net_.weight(deep_params, 0);
+  c.deep_pre.noalias() = w_first.leftCols(n) * obs;
+  c.deep_pre.noalias() += w_first.rightCols(m) * act;
+  c.deep_pre.colwise() += deep_net_.bias(deep_params, 0);
+  c.block_change = mean - act;
+  const auto chunks = static_cast<int>((batch + kBlockValueChunk - 1) / kBlockValueChunk);
+  if (c.chunk_scratch.size() < static_cast<size_t>(chunks))
+    c.chunk_scratch.resize(static_cast<size_t>(chunks));
+  // The task captures `this` and one pointer, which std::function holds
+  // without allocating.
+  struct Inputs {
+    const T* params;
+    const Mat& heads;
+    const Eigen::Ref<const Mat>& act;
+    const Eigen::Ref<const Mat>& mean;
+    const std::vector<std::vector<int>>& blocks;
+    Cache& cache;
+    Mat& out;
+  } in{params, heads, act, mean, blocks, c, out};
+  const std::function<void(int)> chunk_values = [this, &in](int task) {
+    const Index batch = in.act.cols();
+    const Index c0 = task * kBlockValueChunk, w = std::min(kBlockValueChunk, batch - c0);
+    ChunkScratch& scratch = in.cache.chunk_scratch[static_cast<size_t>(task)];
+    block_wide_values(in.params, in.heads, in.act, in.mean, in.blocks, in.cache, scratch, c0, w,
+                      in.out);
+    block_deep_values(in.params, in.blocks, in.cache, scratch, c0, w, in.out);
+  };
+  if (pool != nullptr) {
+    pool->run(chunks, chunk_values);
+  } else {
+    for (int task = 0; task < chunks; ++task) chunk_values(task);
+  }
+}
+
+template <class T>
+void WideDeepCriticT<T>::block_deep_values(const T* params,
+                                           const std::vector<std::vector<int>>& blocks,
+                                           const Cache& c, ChunkScratch& scratch, Index c0, Index w,
+                                           Mat& out) const {
+  const T beta2 = params[num_params() - 1];
+  const T* deep_params = params + state_net_.num_params();
+  const auto w_first = deep_net_.weight(deep_params, 0);
+  const Index n = obs_dim();
+  for (size_t j = 0; j < blocks.size(); ++j) {
+    scratch.block_pre = c.deep_pre.middleCols(c0, w);
+    for (int i : blocks[j])
+      scratch.block_pre.noalias() += w_first.col(n + i) * c.block_change.row(i).segment(c0, w);
+    const Mat& deep =
+        deep_net_.forward_from_pre_activation(deep_params, scratch.block_pre, scratch.net);
+    out.row(static_cast<Index>(j)).segment(c0, w) += beta2 * deep.row(0);
+  }
+}
+
+template <class T>
+void WideDeepCriticT<T>::batch_wide_terms(const Mat& heads, const Eigen::Ref<const Mat>& act,
+                                          Cache& c) const {
+  const Index m = act_dim(), k = n_fm(), batch = act.cols();
   const auto a = act.array();
   // The batch's own terms of the wide part.
   c.linear = (heads.middleRows(1, m).array() * a).colwise().sum();
@@ -173,37 +235,50 @@ void WideDeepCriticT<T>::block_mean_values(const T* params, const Eigen::Ref<con
     c.vta.row(f) = va.colwise().sum();
     c.vta_sq.row(f) = va.square().colwise().sum();
   }
-  // The deep net's first pre-activation on [s; a].
-  const auto w_first = deep_net_.weight(deep_params, 0);
-  c.deep_pre.noalias() = w_first.leftCols(n) * obs;
-  c.deep_pre.noalias() += w_first.rightCols(m) * act;
-  c.deep_pre.colwise() += deep_net_.bias(deep_params, 0);
-  out.resize(static_cast<Index>(blocks.size()), batch);
-  for (size_t j = 0; j < blocks.size(); ++j) {
-    c.block_linear = c.linear;
-    c.block_diagonal = c.diagonal;
-    c.block_vta = c.vta;
-    c.block_sq = c.vta_sq;
-    c.block_pre = c.deep_pre;
-    for (int i : blocks[j]) {
-      // Dim i moves from a_i to mean_i: delta and the change of its square.
-      c.block_change = mean.row(i) - act.row(i);
-      const auto delta = c.block_change.array();
-      const auto squares = mean.row(i).array().square() - act.row(i).array().square();
-      c.block_linear.array() += heads.row(1 + i).array() * delta;
-      c.block_diagonal.array() += T(0.5) * heads.row(1 + m + i).array() * squares;
+}
+
+template <class T>
+void WideDeepCriticT<T>::block_wide_values(const T* params, const Mat& heads,
+                                           const Eigen::Ref<const Mat>& act,
+                                           const Eigen::Ref<const Mat>& mean,
+                                           const std::vector<std::vector<int>>& blocks,
+                                           const Cache& c, ChunkScratch& scratch, Index c0, Index w,
+                                           Mat& out) const {
+  const Index m = act_dim(), k = n_fm();
+  const T beta1 = params[num_params() - 2];
+  // Column by column: a sample's heads (1 + (2 + n_fm) m values) stay in
+  // the cache while all its blocks read them. Row by row over the batch,
+  // every read of a head was a cache miss: 365 ms for the 2048 samples of
+  // one block at m = 400, n_fm = 8.
+  scratch.vta.resize(k);
+  scratch.sq.resize(k);
+  T* vta = scratch.vta.data();
+  T* sq = scratch.sq.data();
+  for (Index b = c0; b < c0 + w; ++b) {
+    const T* h = heads.col(b).data();
+    const T* v = h + 1 + 2 * m;
+    for (size_t j = 0; j < blocks.size(); ++j) {
+      T linear = c.linear[b], diagonal = c.diagonal[b];
       for (Index f = 0; f < k; ++f) {
-        const auto v = heads.row(1 + 2 * m + f * m + i).array();
-        c.block_vta.row(f).array() += v * delta;
-        c.block_sq.row(f).array() += v.square() * squares;
+        vta[f] = c.vta(f, b);
+        sq[f] = c.vta_sq(f, b);
       }
-      c.block_pre.noalias() += w_first.col(n + i) * c.block_change;
+      for (int i : blocks[j]) {
+        // Dim i moves from a_i to mean_i: delta and the change of its square.
+        const T delta = mean(i, b) - act(i, b);
+        const T squares = mean(i, b) * mean(i, b) - act(i, b) * act(i, b);
+        linear += h[1 + i] * delta;
+        diagonal += T(0.5) * h[1 + m + i] * squares;
+        for (Index f = 0; f < k; ++f) {
+          const T vi = v[f * m + i];
+          vta[f] += vi * delta;
+          sq[f] += vi * vi * squares;
+        }
+      }
+      T fm = 0;
+      for (Index f = 0; f < k; ++f) fm += vta[f] * vta[f] - sq[f];
+      out(static_cast<Index>(j), b) = beta1 * (h[0] + linear + diagonal + T(0.5) * fm);
     }
-    c.block_fm = T(0.5) * (c.block_vta.array().square() - c.block_sq.array()).colwise().sum();
-    const Mat& deep = deep_net_.forward_from_pre_activation(deep_params, c.block_pre, c.block_net);
-    out.row(static_cast<Index>(j)) =
-        beta1 * (heads.row(0) + c.block_linear + c.block_diagonal + c.block_fm) +
-        beta2 * deep.row(0);
   }
 }
 
@@ -321,22 +396,20 @@ void check_interaction_sum(const Cache& cache, const MatrixD& sum, Index m) {
 
 template <class T>
 void WideDeepCriticT<T>::accumulate_interaction(const T* params, const Cache& cache, MatrixD& sum,
-                                                MatrixD& chunk) const {
+                                                InteractionScratch& scratch) const {
   const Index m = act_dim(), k = n_fm();
   check_interaction_sum(cache, sum, m);
   const Mat& heads = cache.state_net.out.back();
-  // 64 samples of n_fm = 4 give products of rank 256, deep enough for the
-  // matrix-product kernel, with 2 MB of scratch at m = 1000.
-  constexpr Index kChunk = 64;
   const double beta1 = static_cast<double>(params[num_params() - 2]);
-  for (Index first = 0; first < heads.cols(); first += kChunk) {
-    const Index count = std::min(kChunk, heads.cols() - first);
-    chunk.resize(m, count * k);
+  for (Index first = 0; first < heads.cols(); first += kInteractionChunk) {
+    const Index count = std::min(kInteractionChunk, heads.cols() - first);
+    scratch.stacked.resize(m, count * k);
     for (Index b = 0; b < count; ++b)
-      chunk.middleCols(b * k, k) =
-          Eigen::Map<const Mat>(heads.col(first + b).data() + 1 + 2 * m, m, k)
-              .template cast<double>();
-    sum.template selfadjointView<Eigen::Lower>().rankUpdate(chunk, beta1);
+      scratch.stacked.middleCols(b * k, k) =
+          Eigen::Map<const Mat>(heads.col(first + b).data() + 1 + 2 * m, m, k);
+    scratch.partial.setZero(m, m);
+    scratch.partial.template selfadjointView<Eigen::Lower>().rankUpdate(scratch.stacked);
+    sum.template triangularView<Eigen::Lower>() += beta1 * scratch.partial.template cast<double>();
   }
   for (Index j = 1; j < m; ++j)
     for (Index i = 0; i < j; ++i) sum(i, j) = sum(j, i);

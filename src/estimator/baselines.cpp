@@ -31,7 +31,7 @@ void CriticActionValue::block_mean_values(const Eigen::Ref<const Matrix>& obs,
                                           const Eigen::Ref<const Matrix>& act,
                                           const Eigen::Ref<const Matrix>& mean,
                                           const Partition& partition, Matrix& out) {
-  critic_.block_mean_values(params_.data(), obs, act, mean, partition.blocks(), cache_, out);
+  critic_.block_mean_values(params_.data(), obs, act, mean, partition.blocks(), cache_, out, pool_);
 }
 
 constexpr NamedValue<HessianStatistic> kStatistics[] = {

@@ -1,8 +1,14 @@
 #include "agglomeration.hpp"
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
+#include <cstdint>
 #include <numeric>
+#include <string>
+#include <utility>
+
+#include "posa/core/error.hpp"
 
 namespace posa::partition::detail {
 
@@ -26,9 +32,12 @@ double Agglomeration::mean(int a, int b) const {
 void Agglomeration::refresh(int a) {
   const int m = static_cast<int>(between_.rows());
   Pair best{a, -1, -1.0};
+  // between_ stays symmetric, so column a (contiguous) serves as row a.
+  const double* column = between_.col(a).data();
+  const double size_a = size_[static_cast<size_t>(a)];
   for (int b = a + 1; b < m; ++b) {
     if (!alive_[static_cast<size_t>(b)]) continue;
-    const double v = mean(a, b);
+    const double v = column[b] / (size_a * size_[static_cast<size_t>(b)]);
     if (v > best.mean) best = {a, b, v};
   }
   best_[static_cast<size_t>(a)] = best;
@@ -77,32 +86,78 @@ void Agglomeration::merge(const Pair& p) {
     if (alive_[static_cast<size_t>(c)] && best_[static_cast<size_t>(c)].b == b) refresh(c);
 }
 
+namespace {
+
+constexpr int kMaxDims = 65535;
+
+// The IEEE bits of a non-negative double order as the values do; -0 is
+// made +0 first, so that the two compare equal as they do as numbers.
+std::uint64_t order_key(double w) {
+  return std::bit_cast<std::uint64_t>(w + 0.0);
+}
+
+// Sorts keys ascending, carrying `where` along; stable (equal keys keep
+// their order). Least significant digit first, 16 bits a pass, a pass
+// skipped when all keys share its digit: O(n) where a comparison sort of
+// the m^2 / 2 pairs was O(m^2 log m) (at m = 1000, the sort took 29% of the
+// learner's update).
+void radix_sort(std::vector<std::uint64_t>& keys, std::vector<std::uint32_t>& where) {
+  constexpr int kBits = 16;
+  constexpr size_t kBuckets = size_t{1} << kBits;
+  const size_t n = keys.size();
+  std::vector<std::uint64_t> keys_out(n);
+  std::vector<std::uint32_t> where_out(n);
+  std::vector<size_t> start(kBuckets);
+  for (int shift = 0; shift < 64; shift += kBits) {
+    std::fill(start.begin(), start.end(), 0);
+    for (std::uint64_t k : keys) ++start[(k >> shift) & (kBuckets - 1)];
+    if (n == 0 || start[(keys[0] >> shift) & (kBuckets - 1)] == n) continue;
+    size_t offset = 0;
+    for (size_t& s : start) offset += std::exchange(s, offset);
+    for (size_t i = 0; i < n; ++i) {
+      const size_t to = start[(keys[i] >> shift) & (kBuckets - 1)]++;
+      keys_out[to] = keys[i];
+      where_out[to] = where[i];
+    }
+    keys.swap(keys_out);
+    where.swap(where_out);
+  }
+}
+
+}  // namespace
+
 CrossWeights::CrossWeights(const MatrixD& g)
     : m_(static_cast<int>(g.rows())), rank_(static_cast<size_t>(m_) * static_cast<size_t>(m_)) {
-  struct Entry {
-    double w;
-    int i, j;
-  };
-  std::vector<Entry> pairs;
-  pairs.reserve(static_cast<size_t>(m_) * static_cast<size_t>(std::max(m_ - 1, 0)) / 2);
-  for (int i = 0; i < m_; ++i)
-    for (int j = i + 1; j < m_; ++j) pairs.push_back({g(i, j), i, j});
-  // Ties in (i, j) order: any order of equal weights gives the same median.
-  std::sort(pairs.begin(), pairs.end(), [](const Entry& x, const Entry& y) {
-    return x.w < y.w || (x.w == y.w && (x.i < y.i || (x.i == y.i && x.j < y.j)));
-  });
-  sorted_.resize(pairs.size());
-  for (size_t r = 0; r < pairs.size(); ++r) {
-    sorted_[r] = pairs[r].w;
-    rank_[static_cast<size_t>(pairs[r].i) * static_cast<size_t>(m_) +
-          static_cast<size_t>(pairs[r].j)] = static_cast<int>(r);
+  // A pair's index i m + j is held in 32 bits.
+  POSA_REQUIRE(m_ <= kMaxDims, "partition: at most " + std::to_string(kMaxDims) +
+                                   " action dims can be split, got " + std::to_string(m_));
+  const size_t m = static_cast<size_t>(m_);
+  const size_t n = m * (m > 0 ? m - 1 : 0) / 2;
+  // Pairs in (i, j) order, so that the stable sort leaves equal weights in
+  // that order (any order of equal weights gives the same median).
+  std::vector<std::uint64_t> keys;
+  std::vector<std::uint32_t> where;  // the pair's index i m + j
+  keys.reserve(n);
+  where.reserve(n);
+  for (size_t i = 0; i < m; ++i)
+    for (size_t j = i + 1; j < m; ++j) {
+      keys.push_back(order_key(g(static_cast<Index>(i), static_cast<Index>(j))));
+      where.push_back(static_cast<std::uint32_t>(i * m + j));
+    }
+  radix_sort(keys, where);
+  sorted_.resize(n);
+  for (size_t r = 0; r < n; ++r) {
+    sorted_[r] = std::bit_cast<double>(keys[r]);
+    rank_[where[r]] = static_cast<int>(r);
   }
-  // Every rank present: node i (1-based) covers the lowbit(i) ranks ending at i.
-  const int n = static_cast<int>(sorted_.size());
-  tree_.assign(static_cast<size_t>(n) + 1, 0);
-  for (int i = 1; i <= n; ++i) tree_[static_cast<size_t>(i)] = i & -i;
-  present_ = n;
-  while (top_bit_ * 2 <= n) top_bit_ *= 2;
+  // Every rank present.
+  present_ = static_cast<int>(n);
+  words_.assign((n + 63) / 64, ~std::uint64_t{0});
+  if (n % 64 != 0) words_.back() = (std::uint64_t{1} << (n % 64)) - 1;
+  words_per_group_ = std::max<size_t>(1, static_cast<size_t>(std::sqrt(words_.size())));
+  group_count_.assign((words_.size() + words_per_group_ - 1) / words_per_group_, 0);
+  for (size_t w = 0; w < words_.size(); ++w)
+    group_count_[w / words_per_group_] += std::popcount(words_[w]);
 }
 
 int CrossWeights::rank_of(int i, int j) const {
@@ -111,26 +166,24 @@ int CrossWeights::rank_of(int i, int j) const {
 }
 
 void CrossWeights::remove_between(const std::vector<int>& a, const std::vector<int>& b) {
-  const int n = static_cast<int>(sorted_.size());
   for (int i : a)
     for (int j : b) {
-      for (int node = rank_of(i, j) + 1; node <= n; node += node & -node)
-        --tree_[static_cast<size_t>(node)];
+      const auto r = static_cast<size_t>(rank_of(i, j));
+      words_[r / 64] &= ~(std::uint64_t{1} << (r % 64));
+      --group_count_[r / 64 / words_per_group_];
       --present_;
     }
 }
 
 int CrossWeights::kth_present(int k) const {
-  // The smallest rank r with k + 1 present ranks in [0, r].
-  int pos = 0, remaining = k + 1;
-  for (int step = top_bit_; step > 0; step /= 2) {
-    const int next = pos + step;
-    if (next < static_cast<int>(tree_.size()) && tree_[static_cast<size_t>(next)] < remaining) {
-      pos = next;
-      remaining -= tree_[static_cast<size_t>(next)];
-    }
-  }
-  return pos;  // the 1-based node pos + 1, as a 0-based rank
+  // The k-th (from 0) set bit: whole groups, then whole words, then the bit.
+  size_t group = 0;
+  while (k >= group_count_[group]) k -= group_count_[group++];
+  size_t w = group * words_per_group_;
+  while (k >= std::popcount(words_[w])) k -= std::popcount(words_[w++]);
+  std::uint64_t word = words_[w];
+  for (; k > 0; --k) word &= word - 1;  // drop the lowest set bit k times
+  return static_cast<int>(w * 64 + static_cast<size_t>(std::countr_zero(word)));
 }
 
 double CrossWeights::median() const {

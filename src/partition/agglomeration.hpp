@@ -11,6 +11,8 @@
 // candidates, and a merge recomputes only the rows whose candidate it
 // changed: O(m) a merge unless many rows shared a partner.
 
+#include <cstddef>
+#include <cstdint>
 #include <vector>
 
 #include "posa/core/types.hpp"
@@ -48,9 +50,11 @@ class Agglomeration {
 };
 
 // The weights g(i, j) between dims of different groups, as groups merge:
-// their median after each merge in O(log m) instead of a sort of m^2
-// values. Every pair is ranked once by weight; a Fenwick tree counts the
-// ranks still present.
+// their median after each merge without a sort of what is left. Every pair
+// is ranked once by weight (a radix sort, O(m^2)); a bitmap over the ranks
+// says which are still present, with a count per group of sqrt(m^2 / 128)
+// words of it, so that a pair leaves in O(1) and a median is found in
+// O(m): O(m^2) for all m - 1 merges.
 class CrossWeights {
  public:
   explicit CrossWeights(const MatrixD& g);
@@ -66,11 +70,12 @@ class CrossWeights {
   [[nodiscard]] int kth_present(int k) const;  // rank of the k-th (from 0) present pair
 
   int m_;
-  std::vector<double> sorted_;  // every pair's weight, ascending
-  std::vector<int> rank_;       // m x m: pair (min, max)'s index in sorted_
-  std::vector<int> tree_;       // Fenwick tree of presence over the ranks
+  std::vector<double> sorted_;        // every pair's weight, ascending
+  std::vector<int> rank_;             // m x m: pair (min, max)'s index in sorted_
+  std::vector<std::uint64_t> words_;  // bit r: rank r is present
+  size_t words_per_group_ = 1;        // words counted by one entry of group_count_
+  std::vector<int> group_count_;      // present ranks per group of words
   int present_ = 0;
-  int top_bit_ = 1;  // the largest power of 2 not above sorted_.size()
 };
 
 }  // namespace posa::partition::detail

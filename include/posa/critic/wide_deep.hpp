@@ -47,6 +47,13 @@ class WideDeepCriticT {
   using Vec = VectorT<T>;
   using RowVec = Eigen::Matrix<T, 1, Eigen::Dynamic>;
 
+  // block_mean_values' scratch for one chunk of columns of the deep net.
+  struct ChunkScratch {
+    Vec vta, sq;    // one sample's V^T a and sum_i (V_if a_i)^2 under one block, n_fm
+    Mat block_pre;  // one block's first pre-activation, deep_hidden[0] x kBlockValueChunk
+    typename nn::MlpT<T>::Cache net;
+  };
+
   // Intermediate results of one forward pass. Reusing a Cache for batches
   // of one size allocates nothing after the first call.
   struct Cache {
@@ -59,12 +66,11 @@ class WideDeepCriticT {
     RowVec ones;                                 // grad_q of action_gradient
     Vec deep_param_scratch;  // the deep net's unwanted parameter gradient when none is asked for
     // block_mean_values' scratch: the batch's own terms, then one block's.
-    Mat deep_pre, block_pre;  // the deep net's first pre-activation, deep_hidden[0] x batch
+    Mat deep_pre;             // the deep net's first pre-activation, deep_hidden[0] x batch
+    Mat block_change;         // mean - act, act_dim x batch
     Mat vta_sq;               // sum_i (V_if a_i)^2 per sample, n_fm x batch
     RowVec linear, diagonal;  // w1^T a and 1/2 sum_i d_i a_i^2
-    RowVec block_linear, block_diagonal, block_fm, block_change;
-    Mat block_vta, block_sq;  // n_fm x batch
-    typename nn::MlpT<T>::Cache block_net;
+    std::vector<ChunkScratch> chunk_scratch;  // one per chunk of kBlockValueChunk columns
   };
 
   explicit WideDeepCriticT(const WideDeepConfig& config);
@@ -101,20 +107,35 @@ class WideDeepCriticT {
   // change in closed form with a block's dims, and the deep net's first
   // layer by its columns for those dims, so only the deep net's upper
   // layers run once per block: O(m (h + n_fm) + K h^2) per sample instead
-  // of K forward passes.
+  // of K forward passes. The deep net's passes run on `pool` (null: on the
+  // calling thread), a chunk of columns a task; the result does not depend
+  // on the pool.
   void block_mean_values(const T* params, const Eigen::Ref<const Mat>& obs,
                          const Eigen::Ref<const Mat>& act, const Eigen::Ref<const Mat>& mean,
-                         const std::vector<std::vector<int>>& blocks, Cache& cache, Mat& out) const;
+                         const std::vector<std::vector<int>>& blocks, Cache& cache, Mat& out,
+                         ThreadPool* pool = nullptr) const;
   // beta_1 V(s) V(s)^T for column b of the last forward in cache (act_dim x act_dim):
   // the wide part's off-diagonal action Hessian at that state.
   void interaction(const T* params, const Cache& cache, Index b, Mat& out) const;
+  // accumulate_interaction's scratch; reused, it allocates nothing after the first call.
+  struct InteractionScratch {
+    Mat stacked;  // one chunk's V(s) side by side, act_dim x (chunk n_fm)
+    Mat partial;  // their sum of V V^T (lower triangle), act_dim x act_dim
+  };
+  // Samples per chunk of accumulate_interaction.
+  static constexpr Index kInteractionChunk = 256;
   // Adds sum over the batch of the last forward of beta_1 V(s) V(s)^T to
-  // sum (act_dim x act_dim, symmetric, in double): the sum of interaction() over the
-  // columns as matrix products of the stacked V(s), chunk by chunk of
-  // columns (O(m^2 n_fm batch) multiply-adds at matrix-product speed, no
-  // m x m matrix per sample). `chunk` is scratch.
+  // sum (act_dim x act_dim, symmetric, in double): the sum of interaction()
+  // over the columns as symmetric rank updates of the stacked V(s), one per
+  // chunk of kInteractionChunk samples, in T, each chunk's sum added to sum
+  // in double. O(m^2 n_fm batch / 2) multiply-adds at matrix-product speed
+  // and no m x m matrix per sample. In float, chunks of 256 samples
+  // (rank 2048 at n_fm = 8) take the statistic of 2048 samples at m = 1000,
+  // the critic's forward pass included, to 460 ms from the 746 ms of chunks
+  // of 64 in double (one thread, BM_ScaleHessianStatistic); chunks of 128
+  // or 1024 samples measured the same within 4%.
   void accumulate_interaction(const T* params, const Cache& cache, MatrixD& sum,
-                              MatrixD& chunk) const;
+                              InteractionScratch& scratch) const;
 
   // Adds sum over the batch of the last forward of |offdiag(V(s) V(s)^T)|
   // to sum (act_dim x act_dim, diagonal left untouched): the Hessian
@@ -128,7 +149,27 @@ class WideDeepCriticT {
   [[nodiscard]] const nn::MlpT<T>& state_network() const { return state_net_; }
   [[nodiscard]] const nn::MlpT<T>& deep_network() const { return deep_net_; }
 
+  // Columns of one pass of block_mean_values' deep net: wide enough for
+  // matrix-product speed, small enough that a block's pre-activation
+  // (deep_hidden[0] x 256) stays in the cache.
+  static constexpr Index kBlockValueChunk = 256;
+
  private:
+  // block_mean_values' terms of the batch's own actions (cache.linear,
+  // diagonal, vta, vta_sq), from the state network's heads of the batch.
+  void batch_wide_terms(const Mat& heads, const Eigen::Ref<const Mat>& act, Cache& cache) const;
+  // block_mean_values' wide part (beta_1 A_wide) into out (K x batch) for
+  // the w columns from c0.
+  void block_wide_values(const T* params, const Mat& heads, const Eigen::Ref<const Mat>& act,
+                         const Eigen::Ref<const Mat>& mean,
+                         const std::vector<std::vector<int>>& blocks, const Cache& cache,
+                         ChunkScratch& scratch, Index c0, Index w, Mat& out) const;
+  // block_mean_values' deep part (beta_2 A_deep, added to out) for the w
+  // columns from c0, from the pre-activations in cache.
+  void block_deep_values(const T* params, const std::vector<std::vector<int>>& blocks,
+                         const Cache& cache, ChunkScratch& scratch, Index c0, Index w,
+                         Mat& out) const;
+
   WideDeepConfig config_;
   nn::MlpT<T> state_net_;
   nn::MlpT<T> deep_net_;

@@ -74,6 +74,9 @@ class CriticActionValue final : public ActionValue {
                        Matrix& grad) override;
   void hessian_statistic(const Eigen::Ref<const Matrix>& obs, const Eigen::Ref<const Matrix>& act,
                          MatrixD& h) override;
+  // The block values' deep passes run on `pool` (null: the calling
+  // thread); the values do not depend on it.
+  void use_pool(ThreadPool* pool) { pool_ = pool; }
   // The critic's closed-form block values (WideDeepCritic::block_mean_values).
   void block_mean_values(const Eigen::Ref<const Matrix>& obs, const Eigen::Ref<const Matrix>& act,
                          const Eigen::Ref<const Matrix>& mean, const Partition& partition,
@@ -89,7 +92,8 @@ class CriticActionValue final : public ActionValue {
   const Vector& params_;
   HessianStatistic statistic_;
   critic::WideDeepCritic::Cache cache_;
-  MatrixD interaction_;  // accumulate_interaction's scratch
+  critic::WideDeepCritic::InteractionScratch interaction_;  // accumulate_interaction's
+  ThreadPool* pool_ = nullptr;
 };
 
 // The units of the critic's action input (RunSpec::critic_action_units).
