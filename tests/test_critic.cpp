@@ -660,6 +660,12 @@ TEST(CriticInteraction, AccumulatedSumIsBeta1TimesTheSumOfVVt) {
   MatrixD expected = start;
   for (const MatrixD& vvt : ref.vvt) expected += p[critic.num_params() - 2] * vvt;
   EXPECT_LT((sum - expected).cwiseAbs().maxCoeff(), 1e-12 * expected.cwiseAbs().maxCoeff());
+  // On two threads (chunks in rounds of two): the same sum, bit for bit.
+  ThreadPool pool(2);
+  MatrixD threaded = start;
+  CriticD::InteractionScratch pool_scratch;
+  critic.accumulate_interaction(p.data(), cache, threaded, pool_scratch, &pool);
+  EXPECT_EQ(threaded, sum);
   MatrixD wrong = MatrixD::Zero(5, 4);
   expect_error([&] { critic.accumulate_interaction(p.data(), cache, wrong, chunk); },
                {"5x4, expected 5x5"});

@@ -396,23 +396,56 @@ void check_interaction_sum(const Cache& cache, const MatrixD& sum, Index m) {
 
 template <class T>
 void WideDeepCriticT<T>::accumulate_interaction(const T* params, const Cache& cache, MatrixD& sum,
-                                                InteractionScratch& scratch) const {
-  const Index m = act_dim(), k = n_fm();
+                                                InteractionScratch& scratch,
+                                                ThreadPool* pool) const {
+  const Index m = act_dim();
   check_interaction_sum(cache, sum, m);
   const Mat& heads = cache.state_net.out.back();
   const double beta1 = static_cast<double>(params[num_params() - 2]);
-  for (Index first = 0; first < heads.cols(); first += kInteractionChunk) {
-    const Index count = std::min(kInteractionChunk, heads.cols() - first);
-    scratch.stacked.resize(m, count * k);
-    for (Index b = 0; b < count; ++b)
-      scratch.stacked.middleCols(b * k, k) =
-          Eigen::Map<const Mat>(heads.col(first + b).data() + 1 + 2 * m, m, k);
-    scratch.partial.setZero(m, m);
-    scratch.partial.template selfadjointView<Eigen::Lower>().rankUpdate(scratch.stacked);
-    sum.template triangularView<Eigen::Lower>() += beta1 * scratch.partial.template cast<double>();
+  const Index chunks = (heads.cols() + kInteractionChunk - 1) / kInteractionChunk;
+  // Rounds of one chunk per thread: each task sums its chunk's V V^T into
+  // its own slot, then the slots are added to sum in chunk order, as one
+  // thread would, so the result does not depend on the threads.
+  const int slots = pool != nullptr ? pool->num_threads() : 1;
+  if (scratch.slots.size() < static_cast<size_t>(slots))
+    scratch.slots.resize(static_cast<size_t>(slots));
+  // The task captures `this` and one pointer, which std::function holds
+  // without allocating.
+  struct Round {
+    const Mat& heads;
+    InteractionScratch& scratch;
+    Index start = 0;  // the round's first chunk
+  } round{heads, scratch};
+  const std::function<void(int)> chunk_sum = [this, &round](int slot) {
+    chunk_interaction(round.heads, (round.start + slot) * kInteractionChunk,
+                      round.scratch.slots[static_cast<size_t>(slot)]);
+  };
+  for (; round.start < chunks; round.start += slots) {
+    const auto tasks = static_cast<int>(std::min<Index>(slots, chunks - round.start));
+    if (pool != nullptr) {
+      pool->run(tasks, chunk_sum);
+    } else {
+      chunk_sum(0);
+    }
+    for (int slot = 0; slot < tasks; ++slot)
+      sum.template triangularView<Eigen::Lower>() +=
+          beta1 * scratch.slots[static_cast<size_t>(slot)].partial.template cast<double>();
   }
   for (Index j = 1; j < m; ++j)
     for (Index i = 0; i < j; ++i) sum(i, j) = sum(j, i);
+}
+
+template <class T>
+void WideDeepCriticT<T>::chunk_interaction(const Mat& heads, Index first,
+                                           InteractionSlot& slot) const {
+  const Index m = act_dim(), k = n_fm();
+  const Index count = std::min(kInteractionChunk, heads.cols() - first);
+  slot.stacked.resize(m, count * k);
+  for (Index b = 0; b < count; ++b)
+    slot.stacked.middleCols(b * k, k) =
+        Eigen::Map<const Mat>(heads.col(first + b).data() + 1 + 2 * m, m, k);
+  slot.partial.setZero(m, m);
+  slot.partial.template selfadjointView<Eigen::Lower>().rankUpdate(slot.stacked);
 }
 
 template <class T>

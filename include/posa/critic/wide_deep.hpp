@@ -118,9 +118,12 @@ class WideDeepCriticT {
   // the wide part's off-diagonal action Hessian at that state.
   void interaction(const T* params, const Cache& cache, Index b, Mat& out) const;
   // accumulate_interaction's scratch; reused, it allocates nothing after the first call.
-  struct InteractionScratch {
+  struct InteractionSlot {
     Mat stacked;  // one chunk's V(s) side by side, act_dim x (chunk n_fm)
     Mat partial;  // their sum of V V^T (lower triangle), act_dim x act_dim
+  };
+  struct InteractionScratch {
+    std::vector<InteractionSlot> slots;  // one per thread
   };
   // Samples per chunk of accumulate_interaction.
   static constexpr Index kInteractionChunk = 256;
@@ -133,9 +136,11 @@ class WideDeepCriticT {
   // (rank 2048 at n_fm = 8) take the statistic of 2048 samples at m = 1000,
   // the critic's forward pass included, to 460 ms from the 746 ms of chunks
   // of 64 in double (one thread, BM_ScaleHessianStatistic); chunks of 128
-  // or 1024 samples measured the same within 4%.
+  // or 1024 samples measured the same within 4%. The chunks run on `pool`
+  // (null: the calling thread), one per thread at a time; the sum does not
+  // depend on the pool.
   void accumulate_interaction(const T* params, const Cache& cache, MatrixD& sum,
-                              InteractionScratch& scratch) const;
+                              InteractionScratch& scratch, ThreadPool* pool = nullptr) const;
 
   // Adds sum over the batch of the last forward of |offdiag(V(s) V(s)^T)|
   // to sum (act_dim x act_dim, diagonal left untouched): the Hessian
@@ -155,6 +160,9 @@ class WideDeepCriticT {
   static constexpr Index kBlockValueChunk = 256;
 
  private:
+  // accumulate_interaction's chunk of samples from column `first` of the
+  // heads: its V V^T (lower triangle) into slot.partial.
+  void chunk_interaction(const Mat& heads, Index first, InteractionSlot& slot) const;
   // block_mean_values' terms of the batch's own actions (cache.linear,
   // diagonal, vta, vta_sq), from the state network's heads of the batch.
   void batch_wide_terms(const Mat& heads, const Eigen::Ref<const Mat>& act, Cache& cache) const;

@@ -74,8 +74,8 @@ class CriticActionValue final : public ActionValue {
                        Matrix& grad) override;
   void hessian_statistic(const Eigen::Ref<const Matrix>& obs, const Eigen::Ref<const Matrix>& act,
                          MatrixD& h) override;
-  // The block values' deep passes run on `pool` (null: the calling
-  // thread); the values do not depend on it.
+  // The block values' deep passes and the Hessian statistic's rank updates
+  // run on `pool` (null: the calling thread); the results do not depend on it.
   void use_pool(ThreadPool* pool) { pool_ = pool; }
   // The critic's closed-form block values (WideDeepCritic::block_mean_values).
   void block_mean_values(const Eigen::Ref<const Matrix>& obs, const Eigen::Ref<const Matrix>& act,
