@@ -3,9 +3,12 @@
 // the holder's PID, even with --overwrite, and touches no file; the lock
 // goes with its holder, however it ends.
 
+#include <fcntl.h>
 #include <gtest/gtest.h>
+#include <sys/file.h>
 #include <unistd.h>
 
+#include <chrono>
 #include <filesystem>
 #include <fstream>
 #include <thread>
@@ -13,6 +16,7 @@
 #include "cli_runner.hpp"
 #include "posa/algo/run_dir.hpp"
 #include "posa/core/error.hpp"
+#include "posa/io/dir_lock.hpp"
 
 namespace posa {
 namespace {
@@ -47,6 +51,29 @@ TEST(RunDirectoryLock, ASecondWriterFailsNamingTheHolder) {
   }
   // Released with its holder.
   EXPECT_NO_THROW(algo::RunDirectory::create(d, true));
+  fs::remove_all(d);
+}
+
+// A holder writes its PID just after it takes the lock: a second writer that
+// arrives in between waits for the PID instead of naming no one (a race seen
+// when two posa train start together).
+TEST(RunDirectoryLock, ASecondWriterWaitsForTheHoldersPid) {
+  const fs::path d = testing::fresh_dir("lock-pid-race");
+  fs::create_directories(d);
+  const int fd = ::open((d / ".lock").c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  ASSERT_GE(fd, 0);
+  ASSERT_EQ(::flock(fd, LOCK_EX | LOCK_NB), 0);  // locked, no PID yet
+  std::thread writes_pid([fd] {
+    std::this_thread::sleep_for(std::chrono::milliseconds(40));
+    ASSERT_EQ(::pwrite(fd, "4242", 4, 0), 4);
+  });
+  const std::string e = error_of([&] { io::DirectoryLock lock(d); });
+  writes_pid.join();
+  EXPECT_NE(e.find("is being written by process 4242 "), std::string::npos) << e;
+  ::close(fd);
+  // Released, and the file emptied by the holder's destructor.
+  { io::DirectoryLock lock(d); }
+  EXPECT_EQ(fs::file_size(d / ".lock"), 0u);
   fs::remove_all(d);
 }
 

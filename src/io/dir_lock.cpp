@@ -14,11 +14,30 @@ namespace posa::io {
 
 namespace {
 
-// The holder's PID as written in the lock file by its holder.
-std::string holder_of(int fd) {
+// The holder's PID as written in the lock file by its holder ("" before it is).
+std::string pid_in(int fd) {
   char pid[32] = "";
   const ssize_t n = ::pread(fd, pid, sizeof pid - 1, 0);
-  return n > 0 ? "process " + std::string(pid, static_cast<size_t>(n)) : "another process";
+  return n > 0 ? std::string(pid, static_cast<size_t>(n)) : "";
+}
+
+std::string holder_of(int fd) {
+  const std::string pid = pid_in(fd);
+  return pid.empty() ? "another process" : "process " + pid;
+}
+
+// Takes the lock on fd, or returns the holder's PID. A holder writes its PID
+// just after it takes the lock, so a writer arriving in between finds the
+// file empty: it looks again for up to 200 ms, and takes the lock if it was
+// released meanwhile.
+bool take_or_find_holder(int fd, std::string& pid) {
+  for (int attempt = 0; attempt < 40; ++attempt) {
+    if (::flock(fd, LOCK_EX | LOCK_NB) == 0) return true;
+    pid = pid_in(fd);
+    if (!pid.empty()) return false;
+    ::usleep(5000);
+  }
+  return false;
 }
 
 }  // namespace
@@ -29,12 +48,13 @@ DirectoryLock::DirectoryLock(const std::filesystem::path& dir) {
   // Not inherited by children (posa compare forks its runs).
   fd_ = ::open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
   POSA_REQUIRE(fd_ >= 0, "cannot open " + path.string() + ": " + std::strerror(errno));
-  if (::flock(fd_, LOCK_EX | LOCK_NB) != 0) {
-    const std::string holder = holder_of(fd_);
+  std::string pid;
+  if (!take_or_find_holder(fd_, pid)) {
     ::close(fd_);
     fd_ = -1;
     throw Error(
-        dir.string() + " is being written by " + holder +
+        dir.string() + " is being written by " +
+        (pid.empty() ? "another process" : "process " + pid) +
         " (one writer per run directory): wait for it, stop it or choose another directory");
   }
   const std::string mine = std::to_string(::getpid());
@@ -53,7 +73,12 @@ std::string DirectoryLock::holder(const std::filesystem::path& dir) {
 }
 
 DirectoryLock::~DirectoryLock() {
-  if (fd_ >= 0) ::close(fd_);  // releases the lock
+  if (fd_ < 0) return;
+  // The PID goes with the lock, so a later writer does not name a process
+  // that no longer holds it.
+  if (::ftruncate(fd_, 0) != 0) {
+  }
+  ::close(fd_);  // releases the lock
 }
 
 }  // namespace posa::io
