@@ -5,7 +5,8 @@ the adjusted Rand index (Hubert & Arabie 1985) of every iteration's
 
     scripts/partition_ari.py RUN_DIR [--every N] [--posa PATH]
 
-The true partition comes from `posa envs --json` for the run's task.
+The true partition comes from `posa envs --json --env ID` for the run's
+task, so any member of a family works (PointMass-n500, Quadratic-m30-k5).
 """
 import argparse
 import collections
@@ -43,10 +44,9 @@ def main():
     opt = ap.parse_args()
     with open(f"{opt.run}/config.json") as f:
         env = json.load(f)["env"]
-    tasks = json.loads(subprocess.check_output([opt.posa, "envs", "--json"]))
-    base = env.split(":")[0]
-    task = next((t for t in tasks if t["id"] == base), None)
-    if task is None or not task.get("true_partition"):
+    # Any member of a family (PointMass-n500, Quadratic-m30-k5), with options.
+    task = json.loads(subprocess.check_output([opt.posa, "envs", "--json", "--env", env]))
+    if not task.get("true_partition"):
         sys.exit(f"{env}: no known true partition")
     m = task["act_dim"]
     truth = [None] * m
