@@ -15,6 +15,7 @@
 #include "posa/algo/run_dir.hpp"
 #include "posa/algo/task.hpp"
 #include "posa/algo/trainer.hpp"
+#include "posa/algo/training_alarms.hpp"
 #include "posa/algo/training_eval.hpp"
 #include "posa/algo/training_video.hpp"
 #include "posa/core/error.hpp"
@@ -121,8 +122,12 @@ int run_train(TrainOptions& opt) {
   hooks.stop = [&evaluator] {
     return algo::StopOnSignals::requested() || (evaluator && evaluator->reached_target());
   };
+  algo::TrainingAlarms alarms(cfg);
   hooks.after_iteration = [&](const algo::IterationStats& s) {
     if (!quiet) line(s);
+    if (writer)
+      for (const std::string& alarm : alarms.after_iteration(s))
+        std::fprintf(stderr, "%s%s\n", line.tty ? "\n" : "", alarm.c_str());
     if (recorder) {
       const fs::path video = recorder->after_iteration(*trainer);
       if (!video.empty() && !quiet)
