@@ -26,9 +26,9 @@ class TrainingAlarms {
  public:
   static constexpr double kKlLimit = 1.0;
   static constexpr int kKlIterations = 3;
-  // 20 in a row: where the critic does learn (Quadratic-m40-k8) the fit
-  // keeps 0, 1 or 2 epochs, about half of them none, so a run of 20 zeros
-  // by chance is about one in a million.
+  // 20 in a row: where the critic does learn (Quadratic-m40-k8, 100k
+  // steps) 31-43% of its fits keep no epoch, in runs of at most 3; 20 in
+  // a row at 43% have a probability of 5e-8.
   static constexpr int kCriticIterations = 20;
 
   explicit TrainingAlarms(const RunSpec& spec);
