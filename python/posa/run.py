@@ -79,7 +79,10 @@ def train(env="Hopper-v4", estimator="ppo", steps=None, out=None, overwrite=Fals
     object or factory for a Python environment). ``progress(iteration,
     total_steps, mean_return)`` is called after every iteration. Ctrl-C
     stops at the next iteration with the run saved, and raises
-    KeyboardInterrupt.
+    KeyboardInterrupt. The warnings of posa train about settings that do
+    not suit the task (a policy step far beyond the trust region, a critic
+    that never keeps an epoch of its fit) are RuntimeWarnings; a filter
+    that makes them errors stops the run there, saved, and raises.
     """
     values = {"estimator": estimator, **settings}
     if steps is not None:

@@ -2,17 +2,20 @@
 // (config.json, progress.csv, checkpoint.posa). The task is an id, or a
 // Python factory of environments with Gymnasium's methods (PythonEnv).
 // Ctrl-C stops the run at its next iteration, saved, and raises
-// KeyboardInterrupt.
+// KeyboardInterrupt. The run's alarms are RuntimeWarnings.
 
 #include <pybind11/stl.h>
 
 #include <optional>
+#include <string>
+#include <vector>
 
 #include "bindings.hpp"
 #include "posa/algo/loop.hpp"
 #include "posa/algo/run_dir.hpp"
 #include "posa/algo/task.hpp"
 #include "posa/algo/trainer.hpp"
+#include "posa/algo/training_alarms.hpp"
 #include "posa/algo/training_eval.hpp"
 #include "posa/algo/training_video.hpp"
 #include "python_env.hpp"
@@ -43,29 +46,58 @@ std::unique_ptr<algo::Trainer> make_trainer(const algo::RunSpec& spec, const std
                  : std::make_unique<algo::Trainer>(spec);
 }
 
+// The run's alarms (algo::TrainingAlarms) as RuntimeWarnings. A warning
+// filter that makes them errors stops the run at that iteration, saved,
+// and the error is raised once the loop has ended.
+class AlarmWarnings {
+ public:
+  explicit AlarmWarnings(const algo::RunSpec& spec) : alarms_(spec) {}
+  void after_iteration(const algo::IterationStats& s) {
+    const std::vector<std::string> raised = alarms_.after_iteration(s);
+    if (raised.empty()) return;
+    const py::gil_scoped_acquire gil;
+    for (const std::string& alarm : raised)
+      if (!error_ && PyErr_WarnEx(PyExc_RuntimeWarning, alarm.c_str(), 1) != 0)
+        error_.emplace();  // takes the exception, and clears it
+  }
+  [[nodiscard]] bool failed() const { return error_.has_value(); }
+  void raise_if_failed() {
+    if (error_) throw std::move(*error_);
+  }
+
+ private:
+  algo::TrainingAlarms alarms_;
+  std::optional<py::error_already_set> error_;
+};
+
 // Runs the loop with the GIL released; asks Python for Ctrl-C between
 // iterations. Returns whether it was interrupted.
 bool run(algo::Trainer& trainer, algo::RunDirectory& dir, const py::object& progress,
          algo::TrainingEvaluator* evaluator, algo::TrainingRecorder* recorder) {
   bool interrupted = false;
+  AlarmWarnings alarms(trainer.spec());
   algo::LoopHooks hooks;
-  hooks.stop = [&interrupted, evaluator] {
+  hooks.stop = [&interrupted, &alarms, evaluator] {
     const py::gil_scoped_acquire gil;
     if (PyErr_CheckSignals() != 0) {
       PyErr_Clear();
       interrupted = true;
     }
-    return interrupted || (evaluator != nullptr && evaluator->reached_target());
+    return interrupted || alarms.failed() || (evaluator != nullptr && evaluator->reached_target());
   };
   hooks.after_iteration = [&](const algo::IterationStats& s) {
     if (recorder != nullptr) recorder->after_iteration(trainer);
     if (evaluator != nullptr) evaluator->after_iteration(trainer);
+    alarms.after_iteration(s);
     if (progress.is_none()) return;
     const py::gil_scoped_acquire gil;
     progress(s.iteration, s.total_steps, s.episode_return_mean);
   };
-  const py::gil_scoped_release unlocked;
-  algo::run_loop(trainer, &dir, hooks);
+  {
+    const py::gil_scoped_release unlocked;
+    algo::run_loop(trainer, &dir, hooks);
+  }
+  alarms.raise_if_failed();
   return interrupted;
 }
 

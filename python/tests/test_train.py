@@ -170,3 +170,29 @@ def test_evaluation_during_training(tmp_path):
     assert best.iteration == int(run.evaluations["iteration"][int(np.argmax(means))])
     with pytest.raises(ValueError, match="no best.posa"):
         posa.load(tmp_path / "ev-none", best=True)
+
+
+ALARMING = dict(estimator="asdg", envs=2, steps_per_iteration=128, minibatches=4, epochs=2,
+                critic_lr=10, learning_rate=0.05)
+
+
+def test_settings_that_do_not_suit_the_task_are_runtime_warnings(tmp_path):
+    with pytest.warns(RuntimeWarning) as caught:
+        posa.train("Quadratic-m4-k2", steps=3200, out=tmp_path / "warned", **ALARMING)
+    messages = [str(w.message) for w in caught]
+    assert any("the policy's updates have an approx KL" in m for m in messages), messages
+    assert any("the critic's fit kept none of its epochs" in m for m in messages), messages
+
+
+def test_a_warning_made_an_error_stops_the_run_saved(tmp_path):
+    import warnings
+
+    out = tmp_path / "stopped"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        with pytest.raises(RuntimeWarning, match="approx KL"):
+            posa.train("Quadratic-m4-k2", steps=3200, out=out, **ALARMING)
+    # Stopped at the iteration that raised it (the KL alarm's third), saved.
+    saved = posa.load(out).iteration
+    assert 3 <= saved < 25
+    assert saved == len(posa.Run(out).progress["iteration"])
