@@ -21,9 +21,13 @@ std::string pid_in(int fd) {
   return n > 0 ? std::string(pid, static_cast<size_t>(n)) : "";
 }
 
-std::string holder_of(int fd) {
-  const std::string pid = pid_in(fd);
+// "process 1234", or "another process" when the PID is not written yet.
+std::string holder_named(const std::string& pid) {
   return pid.empty() ? "another process" : "process " + pid;
+}
+
+std::string holder_of(int fd) {
+  return holder_named(pid_in(fd));
 }
 
 // Takes the lock on fd, or returns the holder's PID. A holder writes its PID
@@ -53,8 +57,7 @@ DirectoryLock::DirectoryLock(const std::filesystem::path& dir) {
     ::close(fd_);
     fd_ = -1;
     throw Error(
-        dir.string() + " is being written by " +
-        (pid.empty() ? "another process" : "process " + pid) +
+        dir.string() + " is being written by " + holder_named(pid) +
         " (one writer per run directory): wait for it, stop it or choose another directory");
   }
   const std::string mine = std::to_string(::getpid());
