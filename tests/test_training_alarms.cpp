@@ -1,6 +1,7 @@
 // algo::TrainingAlarms: a policy step far beyond the trust region and a
 // critic whose fit never keeps an epoch are each raised once, after as
-// many iterations in a row as the header says and not before; and posa
+// many iterations in a row as the header says and not before; the critic's
+// latent size is checked against the blocks it is asked to show; and posa
 // train prints them on runs that show them, and on no other.
 
 #include <gtest/gtest.h>
@@ -92,6 +93,49 @@ TEST(TrainingAlarms, NoCriticOrNoHeldOutShareNoCriticAlarm) {
 // End to end: a critic learning rate of 10 never improves the held-out
 // error, and a policy rate of 0.05 moves Quadratic-m4-k2's policy far out
 // of the trust region; the defaults on the same run raise neither.
+estimator::EstimatorSpec resolved(const std::string& preset, const std::string& subspaces, int m) {
+  return estimator::resolve_estimator(
+      estimator::parse_preset(preset),
+      subspaces.empty() ? std::nullopt : std::optional(estimator::parse_subspaces(subspaces)),
+      std::nullopt, std::nullopt, m);
+}
+
+TEST(CriticRankWarning, CountsTheInteractingBlocksAgainstCriticFm) {
+  algo::RunSpec spec = testing::small_spec("Quadratic-m8-k3", "asdg", 2);
+  spec.critic_fm = 2;
+  // Three blocks of two or more dims and two singletons.
+  const Partition truth(9, {{0, 1}, {2, 3, 4}, {5}, {6, 7}, {8}});
+  const std::string line = algo::critic_rank_warning(spec, resolved("asdg", "", 9), truth);
+  EXPECT_EQ(line,
+            "posa train: warning: the partition is learned from a critic with critic_fm = 2, "
+            "whose action Hessian can show at most 2 interacting blocks at one state, and 3 are "
+            "wanted (the task's true partition has that many blocks of two or more dims): try "
+            "--critic-fm 3 (at 200 dims with 40 blocks, 8 reached ARI 0.53 in 300k steps and 48 "
+            "reached 0.90)");
+  spec.critic_fm = 3;
+  EXPECT_EQ(algo::critic_rank_warning(spec, resolved("asdg", "", 9), truth), "");
+}
+
+TEST(CriticRankWarning, AFixedLearnedKIsWhatIsWanted) {
+  algo::RunSpec spec = testing::small_spec("Quadratic-m8-k3", "asdg", 2);
+  spec.critic_fm = 4;
+  const std::string line = algo::critic_rank_warning(spec, resolved("asdg", "5", 9), std::nullopt);
+  EXPECT_NE(line.find("and 5 are wanted (the number of blocks asked for (--subspaces))"),
+            std::string::npos)
+      << line;
+  EXPECT_EQ(algo::critic_rank_warning(spec, resolved("asdg", "4", 9), std::nullopt), "");
+}
+
+TEST(CriticRankWarning, SilentWhenThePartitionIsNotLearnedOrItsSizeUnknown) {
+  algo::RunSpec spec = testing::small_spec("Quadratic-m8-k3", "asdg", 2);
+  spec.critic_fm = 1;
+  const Partition truth(6, {{0, 1}, {2, 3}, {4, 5}});
+  for (const char* preset : {"ppo", "gadb", "adfb"})
+    EXPECT_EQ(algo::critic_rank_warning(spec, resolved(preset, "", 6), truth), "") << preset;
+  EXPECT_EQ(algo::critic_rank_warning(spec, resolved("asdg", "true", 6), truth), "");
+  EXPECT_EQ(algo::critic_rank_warning(spec, resolved("asdg", "", 6), std::nullopt), "");
+}
+
 TEST(TrainingAlarms, PosaTrainPrintsWhatTheRunShows) {
   const std::string run =
       " --env Quadratic-m4-k2 --estimator asdg --envs 2 --steps-per-iteration "
@@ -106,6 +150,14 @@ TEST(TrainingAlarms, PosaTrainPrintsWhatTheRunShows) {
   const auto good = testing::run_cli("train" + run);
   ASSERT_EQ(good.exit_code, 0) << good.output;
   EXPECT_EQ(good.output.find("warning"), std::string::npos) << good.output;
+  // Quadratic-m4-k2 has two blocks: one latent dim is too few.
+  const auto narrow = testing::run_cli("train" + run + " --critic-fm 1 --steps 256");
+  ASSERT_EQ(narrow.exit_code, 0) << narrow.output;
+  EXPECT_NE(narrow.output.find("warning: the partition is learned from a critic with critic_fm = "
+                               "1, whose action Hessian can show at most 1 interacting blocks at "
+                               "one state, and 2 are wanted"),
+            std::string::npos)
+      << narrow.output;
 }
 
 }  // namespace

@@ -111,6 +111,9 @@ int run_train(TrainOptions& opt) {
   if (!quiet) print_start(cfg, dir);
   const std::string threads = threads_warning(cfg, std::thread::hardware_concurrency());
   if (writer && !threads.empty()) std::fprintf(stderr, "%s\n", threads.c_str());
+  const std::string rank =
+      algo::critic_rank_warning(cfg, trainer->estimator(), trainer->envs().env(0).true_partition());
+  if (writer && !rank.empty()) std::fprintf(stderr, "%s\n", rank.c_str());
   ProgressLine line{cfg, isatty(STDERR_FILENO) != 0 && !quiet};
   std::optional<algo::TrainingEvaluator> evaluator;
   if (cfg.eval_every > 0)

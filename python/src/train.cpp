@@ -75,6 +75,10 @@ class AlarmWarnings {
 bool run(algo::Trainer& trainer, algo::RunDirectory& dir, const py::object& progress,
          algo::TrainingEvaluator* evaluator, algo::TrainingRecorder* recorder) {
   bool interrupted = false;
+  const std::string rank = algo::critic_rank_warning(trainer.spec(), trainer.estimator(),
+                                                     trainer.envs().env(0).true_partition());
+  if (!rank.empty() && PyErr_WarnEx(PyExc_RuntimeWarning, rank.c_str(), 1) != 0)
+    throw py::error_already_set();
   AlarmWarnings alarms(trainer.spec());
   algo::LoopHooks hooks;
   hooks.stop = [&interrupted, &alarms, evaluator] {

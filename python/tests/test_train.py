@@ -184,6 +184,20 @@ def test_settings_that_do_not_suit_the_task_are_runtime_warnings(tmp_path):
     assert any("the critic's fit kept none of its epochs" in m for m in messages), messages
 
 
+def test_a_critic_too_narrow_for_the_blocks_is_warned_before_training(tmp_path):
+    narrow = dict(estimator="asdg", envs=2, steps_per_iteration=128, minibatches=4, epochs=2,
+                  critic_fm=1)
+    with pytest.warns(RuntimeWarning, match="critic_fm = 1, whose action Hessian can show at "
+                                            "most 1 interacting blocks"):
+        posa.train("Quadratic-m4-k2", steps=256, out=tmp_path / "narrow", **narrow)
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        with pytest.raises(RuntimeWarning, match="try --critic-fm 2"):
+            posa.train("Quadratic-m4-k2", steps=256, out=tmp_path / "refused", **narrow)
+
+
 def test_a_warning_made_an_error_stops_the_run_saved(tmp_path):
     import warnings
 

@@ -16,6 +16,25 @@ std::string printed(const char* format, Args... args) {
 
 }  // namespace
 
+std::string critic_rank_warning(const RunSpec& spec, const estimator::EstimatorSpec& estimator,
+                                const std::optional<Partition>& true_partition) {
+  if (estimator.source != estimator::PartitionSource::kLearned) return "";
+  int wanted = estimator.fixed_k;
+  const char* what = "the number of blocks asked for (--subspaces)";
+  if (wanted == 0) {
+    if (!true_partition) return "";
+    for (const auto& block : true_partition->blocks()) wanted += block.size() >= 2 ? 1 : 0;
+    what = "the task's true partition has that many blocks of two or more dims";
+  }
+  if (wanted <= spec.critic_fm) return "";
+  return printed(
+      "posa train: warning: the partition is learned from a critic with critic_fm = %ld, whose "
+      "action Hessian can show at most %ld interacting blocks at one state, and %d are wanted "
+      "(%s): try --critic-fm %d (at 200 dims with 40 blocks, 8 reached ARI 0.53 in 300k steps "
+      "and 48 reached 0.90)",
+      spec.critic_fm, spec.critic_fm, wanted, what, wanted);
+}
+
 TrainingAlarms::TrainingAlarms(const RunSpec& spec) : spec_(spec) {}
 
 std::vector<std::string> TrainingAlarms::after_iteration(const IterationStats& s) {

@@ -100,6 +100,8 @@ class Trainer {
   // The thread pool the environments step on, lent to work between
   // iterations (evaluation during training).
   ThreadPool& pool() { return envs_.pool(); }
+  // This rank's environments (their task's true partition, if it has one).
+  [[nodiscard]] const env::VecEnv& envs() const { return envs_; }
   // The partition learner (null unless the partition is learned).
   [[nodiscard]] const partition::PartitionLearner* partition_learner() const {
     return state_.learner ? &*state_.learner : nullptr;

@@ -14,13 +14,31 @@
 //   never trained to. With the default critic_lr 1e-3 that held for all 489
 //   iterations of a 1M-step run; 1e-5 trains it (1-4 epochs kept).
 
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "posa/algo/spec.hpp"
 #include "posa/algo/stats.hpp"
+#include "posa/estimator/preset.hpp"
+#include "posa/partition/partition.hpp"
 
 namespace posa::algo {
+
+// A setting checked before the first iteration: the critic's latent size
+// against the blocks it is asked to show. At one state the critic's action
+// Hessian is diag(d) + V V^T with V of m x critic_fm; for its off-diagonal
+// part to be block-diagonal with K blocks that interact inside, the rows
+// of V in different blocks must be orthogonal, so K <= critic_fm
+// (partition/factor_fit.hpp). Only the average over states can show more,
+// and measured it shows them late (Quadratic-m200-k40, 300k steps: ARI
+// 0.53 with critic_fm 8, 0.90 with 48). Returns the warning's line when the
+// estimator learns its partition from the critic and wants more blocks
+// than critic_fm: a fixed K, or with auto K the task's true partition's
+// blocks of two or more dims; "" otherwise (also when nothing says how
+// many blocks there are).
+std::string critic_rank_warning(const RunSpec& spec, const estimator::EstimatorSpec& estimator,
+                                const std::optional<Partition>& true_partition);
 
 class TrainingAlarms {
  public:
