@@ -60,6 +60,25 @@ TEST_P(ResumeTest, ResumedRunMatchesAnUninterruptedOne) {
   EXPECT_TRUE(resumed->done());
 }
 
+TEST(Trainer, AFinishedRunWhoseStepsEndMidIterationLoadsAsDone) {
+  // 256 steps per iteration: 1000 steps are four iterations, 1024 steps.
+  RunSpec c = small_config("Quadratic-m4-k2", 4);
+  c.steps = 1000;
+  Trainer t(c);
+  while (!t.done()) (void)t.iterate();
+  ASSERT_EQ(t.total_steps(), 1024);
+  const auto loaded = Trainer::from_checkpoint(t.checkpoint());
+  EXPECT_EQ(loaded->iteration(), 4);
+  EXPECT_TRUE(loaded->done());
+  // Fewer steps than it has done in whole iterations is still refused.
+  posa::testing::expect_error(
+      [&] {
+        Trainer::from_checkpoint(t.checkpoint(), nullptr, nullptr,
+                                 [](RunSpec& s) { s.steps = 768; });
+      },
+      {"steps (768) is fewer than the 1024 steps the run has done"});
+}
+
 INSTANTIATE_TEST_SUITE_P(
     Trainer, ResumeTest,
     ::testing::Values(ResumeCase{"Hopper-v4", "ppo", ""},

@@ -314,7 +314,10 @@ std::unique_ptr<Trainer> Trainer::from_checkpoint(const io::Checkpoint& ck,
                                       : std::to_string(comm->size()) + " ranks"));
   auto t = std::make_unique<Trainer>(spec, std::move(make_env), comm);
   t->load(ck);
-  POSA_REQUIRE(t->total_steps() <= t->spec().steps,
+  // In whole iterations: a run of `steps` ends at the first whole
+  // iteration at or past it, so a finished run has done more than `steps`
+  // whenever they are not a multiple of the iteration's size.
+  POSA_REQUIRE(t->iteration() <= t->spec().num_iterations(),
                "steps (" + std::to_string(t->spec().steps) + ") is fewer than the " +
                    std::to_string(t->total_steps()) + " steps the run has done");
   return t;
