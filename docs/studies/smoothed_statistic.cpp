@@ -46,10 +46,10 @@ int main(int argc, char** argv) {
   const double ratio = (inside / n_inside) / (across / n_across);
   const Partition at_k =
       partition::split(h, truth->num_blocks(), partition::SplitMethod::kAverageLinkage);
-  std::printf("iteration %ld: inside/across mean weight %.3f, ARI at the true K %.3f, learned "
-              "partition K %d ARI %.3f\n",
-              trainer->iteration(), ratio, partition::adjusted_rand_index(at_k, *truth),
-              learner->current().num_blocks(),
-              partition::adjusted_rand_index(learner->current(), *truth));
+  std::printf(
+      "iteration %ld: inside/across mean weight %.3f, ARI at the true K %.3f, learned "
+      "partition K %d ARI %.3f\n",
+      trainer->iteration(), ratio, partition::adjusted_rand_index(at_k, *truth),
+      learner->current().num_blocks(), partition::adjusted_rand_index(learner->current(), *truth));
   return 0;
 }

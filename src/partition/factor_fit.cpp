@@ -3,6 +3,8 @@
 #include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
+#include <cstddef>
+#include <deque>
 #include <string>
 #include <utility>
 #include <vector>
@@ -60,50 +62,72 @@ double alternate(const MatrixD& target, int rank, const FactorFitOptions& option
   return objective;
 }
 
-// Phase 2, L-BFGS (Nocedal & Wright 2006, algorithm 7.4) with a
-// backtracking line search; plain steepest descent needed more than 20,000
-// steps on 7 x 7 targets at rank 3. Returns the objective at its end.
+// L-BFGS's memory of the last kMemory steps s and gradient changes y
+// (Nocedal & Wright 2006, algorithm 7.4).
+class LbfgsMemory {
+ public:
+  static constexpr std::size_t kMemory = 8;
+
+  // -H gradient by the two-loop recursion; with nothing remembered,
+  // -gradient * first_scale.
+  void direction(const MatrixD& gradient, double first_scale, MatrixD& out) {
+    out = gradient;
+    alpha_.resize(s_.size());
+    for (std::size_t k = s_.size(); k-- > 0;) {
+      alpha_[k] = rho_[k] * s_[k].cwiseProduct(out).sum();
+      out -= alpha_[k] * y_[k];
+    }
+    out *= s_.empty() ? first_scale
+                      : s_.back().cwiseProduct(y_.back()).sum() / y_.back().squaredNorm();
+    for (std::size_t k = 0; k < s_.size(); ++k)
+      out += (alpha_[k] - rho_[k] * y_[k].cwiseProduct(out).sum()) * s_[k];
+    out = -out;
+  }
+  // Keeps the pair only if it has positive curvature.
+  void remember(MatrixD s, MatrixD y) {
+    const double sy = s.cwiseProduct(y).sum();
+    if (sy <= 1e-12 * s.norm() * y.norm()) return;
+    if (s_.size() == kMemory) {
+      s_.pop_front();
+      y_.pop_front();
+      rho_.pop_front();
+    }
+    s_.push_back(std::move(s));
+    y_.push_back(std::move(y));
+    rho_.push_back(1.0 / sy);
+  }
+  void clear() {
+    s_.clear();
+    y_.clear();
+    rho_.clear();
+  }
+
+ private:
+  std::deque<MatrixD> s_, y_;
+  std::deque<double> rho_;
+  std::vector<double> alpha_;
+};
+
+// Phase 2, L-BFGS with a backtracking line search; plain steepest descent
+// needed more than 20,000 steps on 7 x 7 targets at rank 3. Returns the
+// objective at its end.
 double descend(const MatrixD& target, const FactorFitOptions& options, double objective,
                FactorFit& fit, MatrixD& residual) {
-  constexpr int kMemory = 8;
-  std::vector<MatrixD> s_hist, y_hist;
-  std::vector<double> rho_hist;
+  const double first_scale =
+      1.0 / std::max(1.0, target.cwiseAbs().maxCoeff() * static_cast<double>(target.rows()));
+  LbfgsMemory memory;
   MatrixD gradient = -4.0 * residual * fit.factor;
   MatrixD direction, trial, trial_residual, trial_gradient;
-  std::vector<double> alpha(kMemory);
   for (int it = 0; it < options.max_descent_steps; ++it) {
-    const double g2 = gradient.squaredNorm();
-    if (g2 <= 1e-30 * std::max(objective, 1e-300)) break;
-    // Two-loop recursion: direction = -H gradient.
-    direction = gradient;
-    const int stored = static_cast<int>(s_hist.size());
-    for (int k = stored - 1; k >= 0; --k) {
-      alpha[static_cast<size_t>(k)] = rho_hist[static_cast<size_t>(k)] *
-                                      s_hist[static_cast<size_t>(k)].cwiseProduct(direction).sum();
-      direction -= alpha[static_cast<size_t>(k)] * y_hist[static_cast<size_t>(k)];
-    }
-    if (stored > 0) {
-      const MatrixD& y = y_hist.back();
-      direction *= s_hist.back().cwiseProduct(y).sum() / y.squaredNorm();
-    } else {
-      direction /= std::max(1.0, target.cwiseAbs().maxCoeff() * static_cast<double>(target.rows()));
-    }
-    for (int k = 0; k < stored; ++k) {
-      const double beta = rho_hist[static_cast<size_t>(k)] *
-                          y_hist[static_cast<size_t>(k)].cwiseProduct(direction).sum();
-      direction += (alpha[static_cast<size_t>(k)] - beta) * s_hist[static_cast<size_t>(k)];
-    }
-    direction = -direction;
+    if (gradient.squaredNorm() <= 1e-30 * std::max(objective, 1e-300)) break;
+    memory.direction(gradient, first_scale, direction);
     double slope = gradient.cwiseProduct(direction).sum();
-    if (slope >= 0) {  // not a descent direction: restart from the gradient
-      s_hist.clear();
-      y_hist.clear();
-      rho_hist.clear();
-      direction = -gradient / std::max(1.0, target.cwiseAbs().maxCoeff());
+    if (slope >= 0) {  // not a descent direction: start again from the gradient
+      memory.clear();
+      memory.direction(gradient, first_scale, direction);
       slope = gradient.cwiseProduct(direction).sum();
     }
-    double step = 1.0;
-    double next = objective;
+    double step = 1.0, next = objective;
     for (int halvings = 0; halvings < 60; ++halvings, step *= 0.5) {
       trial = fit.factor + step * direction;
       next = offdiag_residual(target, trial, trial_residual);
@@ -111,19 +135,7 @@ double descend(const MatrixD& target, const FactorFitOptions& options, double ob
     }
     if (next >= objective) break;  // no step lowers f any more
     trial_gradient.noalias() = -4.0 * trial_residual * trial;
-    MatrixD s_new = trial - fit.factor;
-    MatrixD y_new = trial_gradient - gradient;
-    const double sy = s_new.cwiseProduct(y_new).sum();
-    if (sy > 1e-12 * s_new.norm() * y_new.norm()) {
-      if (static_cast<int>(s_hist.size()) == kMemory) {
-        s_hist.erase(s_hist.begin());
-        y_hist.erase(y_hist.begin());
-        rho_hist.erase(rho_hist.begin());
-      }
-      s_hist.push_back(std::move(s_new));
-      y_hist.push_back(std::move(y_new));
-      rho_hist.push_back(1.0 / sy);
-    }
+    memory.remember(trial - fit.factor, trial_gradient - gradient);
     const bool done = small_gain(objective, next, options.tolerance);
     fit.factor.swap(trial);
     residual.swap(trial_residual);
