@@ -56,6 +56,7 @@ void register_check_env(CLI::App& app);
 void register_bench(CLI::App& app);
 void register_train(CLI::App& app);
 void register_eval(CLI::App& app);
+void register_partition(CLI::App& app);
 void register_record(CLI::App& app);
 void register_export(CLI::App& app);
 void register_variance(CLI::App& app);

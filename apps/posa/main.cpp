@@ -19,6 +19,7 @@ int main(int argc, char** argv) {
   posa::cli::register_check_env(app);
   posa::cli::register_train(app);
   posa::cli::register_eval(app);
+  posa::cli::register_partition(app);
   posa::cli::register_record(app);
   posa::cli::register_export(app);
   posa::cli::register_variance(app);
