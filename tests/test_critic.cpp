@@ -642,33 +642,77 @@ TEST(CriticInteraction, AccumulatesAbsoluteOffDiagonalOverTheBatch) {
   expect_error([&] { critic.accumulate_abs_interaction(cache, wrong); }, {"4x5, expected 5x5"});
 }
 
+// The closed form through the Gram matrix of the output layer's input
+// against the sum of the reference's V V^T: with two hidden layers and
+// with none (V linear in the observation), for batches larger than that
+// input (G of full rank) and smaller (G singular).
 TEST(CriticInteraction, AccumulatedSumIsBeta1TimesTheSumOfVVt) {
-  // Two full chunks of the rank updates and a partial one.
-  const Index samples = 2 * CriticD::kInteractionChunk + 22;
+  for (const std::vector<Index>& hidden : {std::vector<Index>{6, 5}, std::vector<Index>{}})
+    for (const Index samples : {Index{300}, Index{3}}) {
+      SCOPED_TRACE(::testing::Message()
+                   << hidden.size() << " hidden layers, " << samples << " samples");
+      WideDeepConfig config = small_config(5, 3, Activation::kTanh);
+      config.state_hidden = hidden;
+      const CriticD critic(config);
+      Rng rng(15);
+      const VectorD p = random_params(critic, rng);
+      const MatrixD obs = random_matrix(4, samples, rng), act = random_matrix(5, samples, rng);
+      const Reference ref = reference(critic, p, obs, act);
+      CriticD::Cache cache;
+      critic.forward(p.data(), obs, act, cache);
+      const MatrixD half = random_matrix(5, 5, rng);
+      const MatrixD start = half + half.transpose();
+      MatrixD sum = start;
+      CriticD::InteractionScratch scratch;
+      critic.accumulate_interaction(p.data(), obs, cache, sum, scratch);
+      MatrixD expected = start;
+      for (const MatrixD& vvt : ref.vvt) expected += p[critic.num_params() - 2] * vvt;
+      EXPECT_LT((sum - expected).cwiseAbs().maxCoeff(), 1e-12 * expected.cwiseAbs().maxCoeff());
+      EXPECT_EQ(sum, sum.transpose());
+      // Again with the same scratch: the same sum, bit for bit.
+      MatrixD again = start;
+      critic.accumulate_interaction(p.data(), obs, cache, again, scratch);
+      EXPECT_EQ(again, sum);
+    }
+}
+
+// In float, from heads of order 1: within float rounding of the double sum.
+TEST(CriticInteraction, FloatSumAgreesWithTheDoubleReference) {
+  const CriticD critic_d(small_config(6, 4, Activation::kTanh));
+  const CriticF critic_f(small_config(6, 4, Activation::kTanh));
+  Rng rng(16);
+  const VectorD p = random_params(critic_d, rng);
+  const MatrixD obs = random_matrix(4, 500, rng), act = random_matrix(6, 500, rng);
+  const Reference ref = reference(critic_d, p, obs, act);
+  MatrixD expected = MatrixD::Zero(6, 6);
+  for (const MatrixD& vvt : ref.vvt) expected += p[critic_d.num_params() - 2] * vvt;
+  const Eigen::VectorXf pf = p.cast<float>();
+  const Eigen::MatrixXf obs_f = obs.cast<float>(), act_f = act.cast<float>();
+  CriticF::Cache cache;
+  critic_f.forward(pf.data(), obs_f, act_f, cache);
+  MatrixD sum = MatrixD::Zero(6, 6);
+  CriticF::InteractionScratch scratch;
+  critic_f.accumulate_interaction(pf.data(), obs_f, cache, sum, scratch);
+  EXPECT_LT((sum - expected).cwiseAbs().maxCoeff(), 1e-5 * expected.cwiseAbs().maxCoeff());
+}
+
+TEST(CriticInteraction, ASumOfTheWrongShapeOrOtherObservationsAreRefused) {
   const CriticD critic(small_config(5, 3, Activation::kTanh));
-  Rng rng(15);
+  Rng rng(17);
   const VectorD p = random_params(critic, rng);
-  const MatrixD obs = random_matrix(4, samples, rng), act = random_matrix(5, samples, rng);
-  const Reference ref = reference(critic, p, obs, act);
+  const MatrixD obs = random_matrix(4, 10, rng), act = random_matrix(5, 10, rng);
   CriticD::Cache cache;
+  CriticD::InteractionScratch scratch;
+  MatrixD sum = MatrixD::Zero(5, 5);
+  expect_error([&] { critic.accumulate_interaction(p.data(), obs, cache, sum, scratch); },
+               {"needs a forward pass first"});
   critic.forward(p.data(), obs, act, cache);
-  const MatrixD half = random_matrix(5, 5, rng);
-  const MatrixD start = half + half.transpose();
-  MatrixD sum = start;
-  CriticD::InteractionScratch chunk;
-  critic.accumulate_interaction(p.data(), cache, sum, chunk);
-  MatrixD expected = start;
-  for (const MatrixD& vvt : ref.vvt) expected += p[critic.num_params() - 2] * vvt;
-  EXPECT_LT((sum - expected).cwiseAbs().maxCoeff(), 1e-12 * expected.cwiseAbs().maxCoeff());
-  // On two threads (chunks in rounds of two): the same sum, bit for bit.
-  ThreadPool pool(2);
-  MatrixD threaded = start;
-  CriticD::InteractionScratch pool_scratch;
-  critic.accumulate_interaction(p.data(), cache, threaded, pool_scratch, &pool);
-  EXPECT_EQ(threaded, sum);
   MatrixD wrong = MatrixD::Zero(5, 4);
-  expect_error([&] { critic.accumulate_interaction(p.data(), cache, wrong, chunk); },
+  expect_error([&] { critic.accumulate_interaction(p.data(), obs, cache, wrong, scratch); },
                {"5x4, expected 5x5"});
+  const MatrixD fewer = obs.leftCols(9);
+  expect_error([&] { critic.accumulate_interaction(p.data(), fewer, cache, sum, scratch); },
+               {"not those of the last forward"});
 }
 
 // --- serialisation -----------------------------------------------------------

@@ -395,57 +395,46 @@ void check_interaction_sum(const Cache& cache, const MatrixD& sum, Index m) {
 }  // namespace
 
 template <class T>
-void WideDeepCriticT<T>::accumulate_interaction(const T* params, const Cache& cache, MatrixD& sum,
-                                                InteractionScratch& scratch,
-                                                ThreadPool* pool) const {
-  const Index m = act_dim();
+void WideDeepCriticT<T>::accumulate_interaction(const T* params, const Eigen::Ref<const Mat>& obs,
+                                                const Cache& cache, MatrixD& sum,
+                                                InteractionScratch& scratch) const {
+  const Index m = act_dim(), k = n_fm();
   check_interaction_sum(cache, sum, m);
-  const Mat& heads = cache.state_net.out.back();
-  const double beta1 = static_cast<double>(params[num_params() - 2]);
-  const Index chunks = (heads.cols() + kInteractionChunk - 1) / kInteractionChunk;
-  // Rounds of one chunk per thread: each task sums its chunk's V V^T into
-  // its own slot, then the slots are added to sum in chunk order, as one
-  // thread would, so the result does not depend on the threads.
-  const int slots = pool != nullptr ? pool->num_threads() : 1;
-  if (scratch.slots.size() < static_cast<size_t>(slots))
-    scratch.slots.resize(static_cast<size_t>(slots));
-  // The task captures `this` and one pointer, which std::function holds
-  // without allocating.
-  struct Round {
-    const Mat& heads;
-    InteractionScratch& scratch;
-    Index start = 0;  // the round's first chunk
-  } round{heads, scratch};
-  const std::function<void(int)> chunk_sum = [this, &round](int slot) {
-    chunk_interaction(round.heads, (round.start + slot) * kInteractionChunk,
-                      round.scratch.slots[static_cast<size_t>(slot)]);
-  };
-  for (; round.start < chunks; round.start += slots) {
-    const auto tasks = static_cast<int>(std::min<Index>(slots, chunks - round.start));
-    if (pool != nullptr) {
-      pool->run(tasks, chunk_sum);
-    } else {
-      chunk_sum(0);
-    }
-    for (int slot = 0; slot < tasks; ++slot)
-      sum.template triangularView<Eigen::Lower>() +=
-          beta1 * scratch.slots[static_cast<size_t>(slot)].partial.template cast<double>();
+  const Index layers = state_net_.num_layers();
+  const Index batch = cache.state_net.out.back().cols();
+  POSA_REQUIRE(obs.rows() == obs_dim() && obs.cols() == batch,
+               "critic interaction statistic: the observations are not those of the last forward");
+  // x(s), the output layer's input, and G = sum_s [x; 1] [x; 1]^T.
+  const Eigen::Ref<const Mat> x =
+      layers > 1 ? Eigen::Ref<const Mat>(cache.state_net.out[static_cast<size_t>(layers - 2)])
+                 : obs;
+  const Index h = x.rows();
+  scratch.features.resize(h + 1, batch);
+  scratch.features.topRows(h) = x.template cast<double>();
+  scratch.features.row(h).setOnes();
+  scratch.gram.setZero(h + 1, h + 1);
+  scratch.gram.template selfadjointView<Eigen::Lower>().rankUpdate(scratch.features);
+  // G is positive semi-definite; rounding may leave eigenvalues of order
+  // -1e-16 ||G||, taken as 0.
+  scratch.eigen.compute(scratch.gram);
+  scratch.root = scratch.eigen.eigenvectors();
+  for (Index c = 0; c <= h; ++c)
+    scratch.root.col(c) *= std::sqrt(std::max(scratch.eigen.eigenvalues()[c], 0.0));
+  // U_f = [W_f b_f] C, the rows of V's factor f in the output layer.
+  const auto w = state_net_.weight(params, layers - 1);
+  const auto b = state_net_.bias(params, layers - 1);
+  scratch.factor.resize(m, h + 1);
+  scratch.stacked.resize(m, k * (h + 1));
+  for (Index f = 0; f < k; ++f) {
+    const Index row = 1 + 2 * m + f * m;
+    scratch.factor.leftCols(h) = w.middleRows(row, m).template cast<double>();
+    scratch.factor.col(h) = b.segment(row, m).template cast<double>();
+    scratch.stacked.middleCols(f * (h + 1), h + 1).noalias() = scratch.factor * scratch.root;
   }
+  const double beta1 = static_cast<double>(params[num_params() - 2]);
+  sum.template selfadjointView<Eigen::Lower>().rankUpdate(scratch.stacked, beta1);
   for (Index j = 1; j < m; ++j)
     for (Index i = 0; i < j; ++i) sum(i, j) = sum(j, i);
-}
-
-template <class T>
-void WideDeepCriticT<T>::chunk_interaction(const Mat& heads, Index first,
-                                           InteractionSlot& slot) const {
-  const Index m = act_dim(), k = n_fm();
-  const Index count = std::min(kInteractionChunk, heads.cols() - first);
-  slot.stacked.resize(m, count * k);
-  for (Index b = 0; b < count; ++b)
-    slot.stacked.middleCols(b * k, k) =
-        Eigen::Map<const Mat>(heads.col(first + b).data() + 1 + 2 * m, m, k);
-  slot.partial.setZero(m, m);
-  slot.partial.template selfadjointView<Eigen::Lower>().rankUpdate(slot.stacked);
 }
 
 template <class T>

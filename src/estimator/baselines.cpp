@@ -57,7 +57,7 @@ void CriticActionValue::hessian_statistic(const Eigen::Ref<const Matrix>& obs,
     if (average) average(h);
     return;
   }
-  critic_.accumulate_interaction(params_.data(), cache_, h, interaction_, pool_);
+  critic_.accumulate_interaction(params_.data(), obs, cache_, h, interaction_);
   h /= n;
   if (average) average(h);
   h = h.cwiseAbs();

@@ -13,6 +13,7 @@
 //   [state network | deep network | beta_1, beta_2]
 // with the state network's output rows ordered [w0 | w1 (m) | d (m) | V (m x n_fm, column-major)].
 
+#include <Eigen/Eigenvalues>
 #include <array>
 #include <functional>
 #include <vector>
@@ -117,30 +118,33 @@ class WideDeepCriticT {
   // beta_1 V(s) V(s)^T for column b of the last forward in cache (act_dim x act_dim):
   // the wide part's off-diagonal action Hessian at that state.
   void interaction(const T* params, const Cache& cache, Index b, Mat& out) const;
-  // accumulate_interaction's scratch; reused, it allocates nothing after the first call.
-  struct InteractionSlot {
-    Mat stacked;  // one chunk's V(s) side by side, act_dim x (chunk n_fm)
-    Mat partial;  // their sum of V V^T (lower triangle), act_dim x act_dim
-  };
+  // accumulate_interaction's scratch, in double; reused, it allocates
+  // nothing after the first call. h is the state network's last hidden
+  // width (obs_dim without hidden layers).
   struct InteractionScratch {
-    std::vector<InteractionSlot> slots;  // one per thread
+    MatrixD features;                              // [x(s); 1] per sample, (h + 1) x batch
+    MatrixD gram;                                  // G, (h + 1) x (h + 1)
+    Eigen::SelfAdjointEigenSolver<MatrixD> eigen;  // G = Q diag(lambda) Q^T
+    MatrixD root;                                  // C = Q diag(sqrt(max(lambda, 0)))
+    MatrixD factor;                                // one factor's [W_f b_f], act_dim x (h + 1)
+    MatrixD stacked;                               // U = [U_1 ... U_n_fm], act_dim x n_fm (h + 1)
   };
-  // Samples per chunk of accumulate_interaction.
-  static constexpr Index kInteractionChunk = 256;
   // Adds sum over the batch of the last forward of beta_1 V(s) V(s)^T to
-  // sum (act_dim x act_dim, symmetric, in double): the sum of interaction()
-  // over the columns as symmetric rank updates of the stacked V(s), one per
-  // chunk of kInteractionChunk samples, in T, each chunk's sum added to sum
-  // in double. O(m^2 n_fm batch / 2) multiply-adds at matrix-product speed
-  // and no m x m matrix per sample. In float, chunks of 256 samples
-  // (rank 2048 at n_fm = 8) take the statistic of 2048 samples at m = 1000,
-  // the critic's forward pass included, to 460 ms from the 746 ms of chunks
-  // of 64 in double (one thread, BM_ScaleHessianStatistic); chunks of 128
-  // or 1024 samples measured the same within 4%. The chunks run on `pool`
-  // (null: the calling thread), one per thread at a time; the sum does not
-  // depend on the pool.
-  void accumulate_interaction(const T* params, const Cache& cache, MatrixD& sum,
-                              InteractionScratch& scratch, ThreadPool* pool = nullptr) const;
+  // sum (act_dim x act_dim, symmetric, in double), obs the batch of that
+  // forward. V(s) is linear in the state network's last hidden layer x(s):
+  // column f of V(s) is W_f x(s) + b_f, rows of its output layer. So with
+  // G = sum_s [x(s); 1] [x(s); 1]^T = C C^T,
+  //   sum_s V(s) V(s)^T = sum_f [W_f b_f] G [W_f b_f]^T = U U^T,
+  //   U_f = [W_f b_f] C,
+  // one symmetric rank-(n_fm (h + 1)) update whatever the batch:
+  // O(batch h^2 + m^2 n_fm h / 2) multiply-adds in double. It replaced
+  // rank updates of the stacked V(s) (rank n_fm batch, 16,384 for 2048
+  // samples at n_fm = 8): at m = 1000, h = 64 the statistic of 2048
+  // samples, the critic's forward pass included, went from 234 ms to
+  // 78 ms on one thread, at m = 400 from 51 ms to 23 ms
+  // (BM_ScaleHessianStatistic, steady state).
+  void accumulate_interaction(const T* params, const Eigen::Ref<const Mat>& obs, const Cache& cache,
+                              MatrixD& sum, InteractionScratch& scratch) const;
 
   // Adds sum over the batch of the last forward of |offdiag(V(s) V(s)^T)|
   // to sum (act_dim x act_dim, diagonal left untouched): the Hessian
@@ -160,9 +164,6 @@ class WideDeepCriticT {
   static constexpr Index kBlockValueChunk = 256;
 
  private:
-  // accumulate_interaction's chunk of samples from column `first` of the
-  // heads: its V V^T (lower triangle) into slot.partial.
-  void chunk_interaction(const Mat& heads, Index first, InteractionSlot& slot) const;
   // block_mean_values' terms of the batch's own actions (cache.linear,
   // diagonal, vta, vta_sq), from the state network's heads of the batch.
   void batch_wide_terms(const Mat& heads, const Eigen::Ref<const Mat>& act, Cache& cache) const;
