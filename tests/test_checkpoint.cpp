@@ -108,6 +108,9 @@ TEST(Checkpoint, Fnv1aMatchesPublishedValues) {
             0xaf63dc4c8601ec8cULL);
   EXPECT_EQ(fnv1a64(reinterpret_cast<const std::uint8_t*>(foobar.data()), foobar.size()),
             0x85944171f73967e8ULL);
+  // Carried on over parts, as Checkpoint::write hashes the payload.
+  const auto* bytes = reinterpret_cast<const std::uint8_t*>(foobar.data());
+  EXPECT_EQ(fnv1a64(bytes + 3, 3, fnv1a64(bytes, 3)), 0x85944171f73967e8ULL);
 }
 
 TEST(Checkpoint, MissingSectionNamesTheSection) {
@@ -263,8 +266,11 @@ TEST(Bytes, RoundTripOfEveryKind) {
   m << 1, 2, 3, 4, 5, 6;
   w.put_matrix(m);
   w.put_matrix(m.transpose());  // an expression is stored as its dense value
+  const Eigen::Matrix<double, 2, 3, Eigen::RowMajor> row_major = m;
+  w.put_matrix(row_major);  // and row-major storage as its column-major value
   // Little-endian, no padding.
-  EXPECT_EQ(w.bytes().size(), 4 + 8 + 1 + (8 + 5) + 8 + (8 + 8) + (16 + 48) + (16 + 48));
+  EXPECT_EQ(w.bytes().size(),
+            4 + 8 + 1 + (8 + 5) + 8 + (8 + 8) + (16 + 48) + (16 + 48) + (16 + 48));
   EXPECT_EQ(w.bytes()[0], 0xf9);
 
   ByteReader r(w.bytes(), "test data");
@@ -276,6 +282,7 @@ TEST(Bytes, RoundTripOfEveryKind) {
   EXPECT_EQ(r.get_array<float>(), arr);
   EXPECT_EQ(r.get_matrix<double>(), m);
   EXPECT_EQ(r.get_matrix<double>(3, 2, "transposed"), MatrixD(m.transpose()));
+  EXPECT_EQ(r.get_matrix<double>(2, 3, "row-major"), m);
   EXPECT_EQ(r.remaining(), 0u);
   EXPECT_NO_THROW(r.expect_end());
 }

@@ -8,6 +8,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <fstream>
+#include <span>
 
 #include "posa/core/error.hpp"
 #include "posa/io/bytes.hpp"
@@ -28,8 +29,7 @@ std::string errno_text() {
 
 }  // namespace
 
-std::uint64_t fnv1a64(const std::uint8_t* data, std::size_t size) {
-  std::uint64_t h = 0xcbf29ce484222325ULL;
+std::uint64_t fnv1a64(const std::uint8_t* data, std::size_t size, std::uint64_t h) {
   for (std::size_t i = 0; i < size; ++i) {
     h ^= data[i];
     h *= 0x100000001b3ULL;
@@ -51,23 +51,49 @@ const std::vector<std::uint8_t>& Checkpoint::get(const std::string& name) const 
   return it->second;
 }
 
-std::vector<std::uint8_t> Checkpoint::encode() const {
-  ByteWriter payload;
-  payload.put<std::uint64_t>(sections_.size());
-  for (const auto& [name, data] : sections_) {
-    payload.put_string(name);
-    payload.put_array(data.data(), data.size());
+Checkpoint::Pieces::Pieces(const Checkpoint& ck) {
+  // One prefix per section: the name and the section's size.
+  prefixes.reserve(ck.sections_.size() + 1);
+  ByteWriter count;
+  count.put<std::uint64_t>(ck.sections_.size());
+  prefixes.push_back(count.take());
+  std::uint64_t payload_size = prefixes[0].size();
+  for (const auto& [name, data] : ck.sections_) {
+    ByteWriter prefix;
+    prefix.put_string(name);
+    prefix.put<std::uint64_t>(data.size());
+    prefixes.push_back(prefix.take());
+    payload_size += prefixes.back().size() + data.size();
   }
-  const auto& p = payload.bytes();
-  ByteWriter file;
-  for (char c : kMagic) file.put(c);
-  file.put<std::uint32_t>(kCheckpointVersion);
-  file.put<std::uint64_t>(p.size());
-  std::vector<std::uint8_t> out = file.take();
-  out.insert(out.end(), p.begin(), p.end());
-  ByteWriter trailer;
-  trailer.put<std::uint64_t>(fnv1a64(p.data(), p.size()));
-  out.insert(out.end(), trailer.bytes().begin(), trailer.bytes().end());
+  ByteWriter head;
+  for (char c : kMagic) head.put(c);
+  head.put<std::uint32_t>(kCheckpointVersion);
+  head.put<std::uint64_t>(payload_size);
+  header = head.take();
+  // The checksum over the payload, piece by piece as it will be written.
+  parts.push_back(header);
+  std::uint64_t hash = fnv1a64(prefixes[0].data(), prefixes[0].size());
+  parts.push_back(prefixes[0]);
+  std::size_t k = 1;
+  for (const auto& [name, data] : ck.sections_) {
+    hash = fnv1a64(prefixes[k].data(), prefixes[k].size(), hash);
+    hash = fnv1a64(data.data(), data.size(), hash);
+    parts.push_back(prefixes[k++]);
+    parts.push_back(data);
+  }
+  ByteWriter tail;
+  tail.put<std::uint64_t>(hash);
+  trailer = tail.take();
+  parts.push_back(trailer);
+}
+
+std::vector<std::uint8_t> Checkpoint::encode() const {
+  const Pieces pieces(*this);
+  std::size_t size = 0;
+  for (const auto& part : pieces.parts) size += part.size();
+  std::vector<std::uint8_t> out;
+  out.reserve(size);
+  for (const auto& part : pieces.parts) out.insert(out.end(), part.begin(), part.end());
   return out;
 }
 
@@ -104,7 +130,8 @@ Checkpoint Checkpoint::decode(const std::vector<std::uint8_t>& file, const std::
 }
 
 void Checkpoint::write(const std::filesystem::path& path) const {
-  write_file_atomic(path, encode());
+  const Pieces pieces(*this);
+  write_parts_atomic(path, pieces.parts);
 }
 
 Checkpoint Checkpoint::read(const std::filesystem::path& path) {
@@ -121,28 +148,38 @@ bool injected_write_failure() {
 }
 
 void write_file_atomic(const std::filesystem::path& path, const std::vector<std::uint8_t>& bytes) {
+  write_parts_atomic(path, {std::span<const std::uint8_t>(bytes)});
+}
+
+void write_parts_atomic(const std::filesystem::path& path,
+                        const std::vector<std::span<const std::uint8_t>>& parts) {
   const std::filesystem::path tmp = path.string() + ".tmp";
   const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
   POSA_REQUIRE(fd >= 0, "cannot write " + tmp.string() + ": " + errno_text());
   // An injected failure writes half the bytes, then fails as a full disk would.
   const bool inject = injected_write_failure();
-  const std::size_t end = inject ? bytes.size() / 2 : bytes.size();
-  std::size_t done = 0;
-  while (done < end || inject) {
-    ssize_t n = -1;
-    if (done < end) {
-      n = ::write(fd, bytes.data() + done, end - done);
-    } else {
-      errno = ENOSPC;
+  std::size_t total = 0;
+  for (const auto& part : parts) total += part.size();
+  std::size_t left = inject ? total / 2 : total;
+  const auto fail = [&](const std::string& err) {
+    ::close(fd);
+    ::unlink(tmp.c_str());
+    throw Error("cannot write " + path.string() + ": " + err + kIntact);
+  };
+  for (const auto& part : parts) {
+    std::size_t done = 0;
+    const std::size_t end = std::min(part.size(), left);
+    while (done < end) {
+      const ssize_t n = ::write(fd, part.data() + done, end - done);
+      if (n < 0 && errno == EINTR) continue;
+      if (n <= 0) fail(errno_text());
+      done += static_cast<std::size_t>(n);
     }
-    if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) {
-      const std::string err = errno_text();
-      ::close(fd);
-      ::unlink(tmp.c_str());
-      throw Error("cannot write " + path.string() + ": " + err + kIntact);
-    }
-    done += static_cast<std::size_t>(n);
+    left -= end;
+  }
+  if (inject) {
+    errno = ENOSPC;
+    fail(errno_text());
   }
   const bool synced = ::fsync(fd) == 0;
   const std::string sync_err = synced ? "" : errno_text();
@@ -170,9 +207,15 @@ void write_file_atomic(const std::filesystem::path& path, const std::vector<std:
 std::vector<std::uint8_t> read_file(const std::filesystem::path& path) {
   std::ifstream in(path, std::ios::binary);
   POSA_REQUIRE(static_cast<bool>(in), "cannot open " + path.string() + ": " + errno_text());
-  std::vector<std::uint8_t> bytes((std::istreambuf_iterator<char>(in)),
-                                  std::istreambuf_iterator<char>());
-  POSA_REQUIRE(!in.bad(), "cannot read " + path.string());
+  // Read whole: byte by byte through stream iterators a 150 MB checkpoint
+  // took about a second.
+  in.seekg(0, std::ios::end);
+  const std::streamoff size = in.tellg();
+  POSA_REQUIRE(size >= 0, "cannot read " + path.string());
+  in.seekg(0, std::ios::beg);
+  std::vector<std::uint8_t> bytes(static_cast<std::size_t>(size));
+  in.read(reinterpret_cast<char*>(bytes.data()), size);
+  POSA_REQUIRE(!in.bad() && in.gcount() == size, "cannot read " + path.string());
   return bytes;
 }
 

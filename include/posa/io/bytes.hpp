@@ -33,10 +33,18 @@ class ByteWriter {
   template <class Derived>
   void put_matrix(const Eigen::DenseBase<Derived>& m) {
     using T = typename Derived::Scalar;
-    const MatrixT<T> dense = m;
-    put<std::int64_t>(dense.rows());
-    put<std::int64_t>(dense.cols());
-    append(dense.data(), static_cast<std::size_t>(dense.size()) * sizeof(T));
+    put<std::int64_t>(m.rows());
+    put<std::int64_t>(m.cols());
+    // Column-major storage is the record's layout: taken as it is, without
+    // the copy an expression needs (the critic's replay is 64 MB at
+    // m = 1000).
+    if constexpr (std::is_base_of_v<Eigen::PlainObjectBase<Derived>, Derived> &&
+                  (!Derived::IsRowMajor || Derived::IsVectorAtCompileTime)) {
+      append(m.derived().data(), static_cast<std::size_t>(m.size()) * sizeof(T));
+    } else {
+      const MatrixT<T> dense = m;
+      append(dense.data(), static_cast<std::size_t>(dense.size()) * sizeof(T));
+    }
   }
 
   [[nodiscard]] const std::vector<std::uint8_t>& bytes() const { return bytes_; }

@@ -16,6 +16,7 @@
 #include <cstdint>
 #include <filesystem>
 #include <map>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -37,22 +38,43 @@ class Checkpoint {
   // Decodes a whole file's bytes; `source` names it in error messages.
   static Checkpoint decode(const std::vector<std::uint8_t>& file, const std::string& source);
 
+  // Streams the file's parts to disk without encoding it whole first: at
+  // m = 1000 a checkpoint holds about 150 MB, and the copies of encode()
+  // (sections into one payload, the payload into the file) and their page
+  // faults were most of its cost. On PointMass-n500 (10 iterations of
+  // asdg, 2 threads) a checkpoint took 2.7 s, and 1.1 s once written this
+  // way and with ByteWriter::put_matrix copying no plain matrix (52.5 s
+  // and 36.2 s with a checkpoint each iteration, 25.6 s without).
   void write(const std::filesystem::path& path) const;
   static Checkpoint read(const std::filesystem::path& path);
 
  private:
+  // The file as encode() lays it out, in parts that point into the
+  // sections: header, payload (the section count, then per section its
+  // name and size, and its bytes), trailer (FNV-1a of the payload).
+  struct Pieces {
+    explicit Pieces(const Checkpoint& ck);
+    std::vector<std::uint8_t> header, trailer;
+    std::vector<std::vector<std::uint8_t>> prefixes;
+    std::vector<std::span<const std::uint8_t>> parts;
+  };
   std::map<std::string, std::vector<std::uint8_t>> sections_;
 };
 
-std::uint64_t fnv1a64(const std::uint8_t* data, std::size_t size);
+// FNV-1a, 64 bits; `h` carries a hash over earlier bytes on.
+std::uint64_t fnv1a64(const std::uint8_t* data, std::size_t size,
+                      std::uint64_t h = 0xcbf29ce484222325ULL);
 
 // Writes `bytes` to `path` atomically (temporary file, fsync, rename).
 void write_file_atomic(const std::filesystem::path& path, const std::vector<std::uint8_t>& bytes);
+// The same for a file given as parts, written one after the other.
+void write_parts_atomic(const std::filesystem::path& path,
+                        const std::vector<std::span<const std::uint8_t>>& parts);
 std::vector<std::uint8_t> read_file(const std::filesystem::path& path);
 
 // Fault injection, for the tests of what a full disk leaves behind: with
 // POSA_FAIL_WRITE=N in the environment, the N-th file write of the process
-// (counting write_file_atomic calls and log rows) is to fail part way, as
+// (counting write_file_atomic and write_parts_atomic calls and log rows) is to fail part way, as
 // on a full disk (ENOSPC). Without the variable, never.
 bool injected_write_failure();
 
