@@ -20,6 +20,11 @@ constexpr char kMagic[8] = {'P', 'O', 'S', 'A', 'C', 'K', 'P', 'T'};
 constexpr std::size_t kHeaderSize = 8 + 4 + 8;
 constexpr std::size_t kTrailerSize = 8;
 
+// At most this many bytes per write(2): the write calls of four 150 MB
+// checkpoints took 2.18 s in calls of a whole part and 1.85 s in calls of
+// 1 MB (PointMass-n500, timed by strace).
+constexpr std::size_t kWriteChunk = std::size_t{1} << 20;
+
 // What a failed atomic write leaves: the file as it was.
 constexpr const char* kIntact = " (the file as it was is intact)";
 
@@ -170,7 +175,7 @@ void write_parts_atomic(const std::filesystem::path& path,
     std::size_t done = 0;
     const std::size_t end = std::min(part.size(), left);
     while (done < end) {
-      const ssize_t n = ::write(fd, part.data() + done, end - done);
+      const ssize_t n = ::write(fd, part.data() + done, std::min(end - done, kWriteChunk));
       if (n < 0 && errno == EINTR) continue;
       if (n <= 0) fail(errno_text());
       done += static_cast<std::size_t>(n);
