@@ -208,6 +208,23 @@ TEST_F(CheckpointFile, WriteReadThroughAFile) {
   EXPECT_EQ(entries, 1);
 }
 
+TEST_F(CheckpointFile, PartsAreWrittenInOrderAndTheHookRunsBeforeTheLast) {
+  const fs::path path = dir_ / "parts.bin";
+  const Bytes a(3 << 20, 1), b{2, 3};  // a is written in several calls
+  Bytes last{0, 0};
+  int hooks = 0;
+  write_parts_atomic(path, {a, b, last}, [&] {
+    ++hooks;
+    last[0] = 9;  // in place: the part's span points at these bytes
+    last[1] = 8;
+  });
+  EXPECT_EQ(hooks, 1);
+  Bytes expected = a;
+  expected.insert(expected.end(), {2, 3, 9, 8});
+  EXPECT_EQ(read_file(path), expected);
+  EXPECT_FALSE(fs::exists(path.string() + ".tmp"));
+}
+
 TEST_F(CheckpointFile, WriteReplacesAnExistingFile) {
   const fs::path path = dir_ / "run.posa";
   Checkpoint first;

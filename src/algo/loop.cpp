@@ -36,8 +36,10 @@ Handler g_previous_int = SIG_DFL, g_previous_term = SIG_DFL;
 
 // A collective: every rank checkpoints, rank 0 writes; with `snapshot`
 // also the copy under DIR/snapshots.
-void save(const Trainer& trainer, const RunDirectory* dir, bool snapshot = false) {
-  const io::Checkpoint ck = trainer.checkpoint();
+// `ck` keeps the sections' memory from one save to the next.
+void save(const Trainer& trainer, const RunDirectory* dir, io::Checkpoint& ck,
+          bool snapshot = false) {
+  trainer.checkpoint(ck);
   if (dir == nullptr) return;
   dir->save(ck);
   if (snapshot) dir->save_snapshot(ck, trainer.total_steps());
@@ -71,7 +73,8 @@ bool StopOnSignals::requested() {
 LoopEnd run_loop(Trainer& trainer, RunDirectory* dir, const LoopHooks& hooks) {
   dist::Communicator& comm = trainer.communicator();
   const RunSpec& spec = trainer.spec();
-  if (trainer.iteration() == 0) save(trainer, dir);
+  io::Checkpoint ck;
+  if (trainer.iteration() == 0) save(trainer, dir, ck);
   const auto stop = [&] { return comm.any(hooks.stop && hooks.stop()); };
   while (!trainer.done() && !stop()) {
     const long steps_before = trainer.total_steps();
@@ -79,11 +82,11 @@ LoopEnd run_loop(Trainer& trainer, RunDirectory* dir, const LoopHooks& hooks) {
     if (dir != nullptr) dir->log(s);
     const bool snapshot = passes_multiple(steps_before, s.total_steps, spec.snapshot_every);
     if (snapshot || s.iteration % spec.checkpoint_every == 0 || trainer.done())
-      save(trainer, dir, snapshot);
+      save(trainer, dir, ck, snapshot);
     if (hooks.after_iteration) hooks.after_iteration(s);
   }
   if (trainer.done()) return LoopEnd::kDone;
-  save(trainer, dir);
+  save(trainer, dir, ck);
   return LoopEnd::kStopped;
 }
 

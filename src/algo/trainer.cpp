@@ -227,10 +227,18 @@ IterationStats Trainer::iterate() {
 }
 
 io::Checkpoint Trainer::checkpoint() const {
+  io::Checkpoint ck;
+  checkpoint(ck);
+  return ck;
+}
+
+void Trainer::checkpoint(io::Checkpoint& ck) const {
+  // The sections of the last checkpoint into `ck`, as memory to reuse.
+  io::Checkpoint old = std::move(ck);
+  ck = io::Checkpoint();
   // Saving only reads the state and the environments.
   auto& state = const_cast<TrainState&>(state_);
   auto& envs = const_cast<env::VecEnv&>(envs_);
-  io::Checkpoint ck;
   if (comm_->size() > 1) {
     // The ranks' own states, in sections rank1, rank2, ... (rank 0's are
     // the sections of a one-process run).
@@ -245,19 +253,18 @@ io::Checkpoint Trainer::checkpoint() const {
                         });
     auto all = comm_->gather_bytes(std::move(mine));
     for (size_t r = 1; r < all.size(); ++r) ck.set("rank" + std::to_string(r), std::move(all[r]));
-    if (comm_->rank() != 0) return ck;
+    if (comm_->rank() != 0) return;
   }
   nlohmann::json cfg = spec_;
   cfg["version"] = kVersion;
   const std::string text = cfg.dump();
   ck.set("config", {text.begin(), text.end()});
   transfer_sections(state, spec_, envs, 0, [&](const std::string& name, const auto& body) {
-    io::ByteWriter w;
+    io::ByteWriter w(old.take(name));
     Transfer t(w);
     body(t);
     ck.set(name, w.take());
   });
-  return ck;
 }
 
 void Trainer::load(const io::Checkpoint& ck) {

@@ -87,6 +87,12 @@ class Trainer {
   // critic replay go into rank 0's checkpoint); the other ranks get a
   // partial one, not to be written.
   [[nodiscard]] io::Checkpoint checkpoint() const;
+  // The same into `ck`, whose sections' memory is reused: at m = 1000 a
+  // checkpoint is about 150 MB, and copied into fresh memory each time
+  // its sections cost most of a second in page faults. On PointMass-n500
+  // a checkpoint took 1.2-1.3 s before this and the checksum on its own
+  // thread, 0.3-0.45 s after (docs/RESULTS.md).
+  void checkpoint(io::Checkpoint& ck) const;
 
   [[nodiscard]] const policy::GaussianPolicy& policy() const { return state_.policy; }
   [[nodiscard]] const env::ObsNormalizer& obs_normalizer() const { return state_.obs_norm; }

@@ -18,6 +18,11 @@ namespace posa::io {
 
 class ByteWriter {
  public:
+  ByteWriter() = default;
+  // Writes into `reuse`'s memory, its bytes cleared.
+  explicit ByteWriter(std::vector<std::uint8_t> reuse) : bytes_(std::move(reuse)) {
+    bytes_.clear();
+  }
   template <class T>
   requires std::is_arithmetic_v<T>
   void put(T value) { append(&value, sizeof(T)); }

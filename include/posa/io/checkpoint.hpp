@@ -15,6 +15,7 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <functional>
 #include <map>
 #include <span>
 #include <string>
@@ -28,6 +29,9 @@ class Checkpoint {
  public:
   void set(const std::string& name, std::vector<std::uint8_t> data);
   [[nodiscard]] bool has(const std::string& name) const;
+  // Moves the section's bytes out (empty if there is none), leaving no
+  // section of that name: for reusing its memory.
+  std::vector<std::uint8_t> take(const std::string& name);
   // The section's bytes; an Error naming the section if it is missing.
   [[nodiscard]] const std::vector<std::uint8_t>& get(const std::string& name) const;
   [[nodiscard]] const std::map<std::string, std::vector<std::uint8_t>>& sections() const {
@@ -53,7 +57,9 @@ class Checkpoint {
   // sections: header, payload (the section count, then per section its
   // name and size, and its bytes), trailer (FNV-1a of the payload).
   struct Pieces {
-    explicit Pieces(const Checkpoint& ck);
+    explicit Pieces(const Checkpoint& ck);  // the trailer zero
+    [[nodiscard]] std::uint64_t payload_checksum() const;
+    void set_checksum(std::uint64_t checksum);  // into the trailer
     std::vector<std::uint8_t> header, trailer;
     std::vector<std::vector<std::uint8_t>> prefixes;
     std::vector<std::span<const std::uint8_t>> parts;
@@ -67,9 +73,12 @@ std::uint64_t fnv1a64(const std::uint8_t* data, std::size_t size,
 
 // Writes `bytes` to `path` atomically (temporary file, fsync, rename).
 void write_file_atomic(const std::filesystem::path& path, const std::vector<std::uint8_t>& bytes);
-// The same for a file given as parts, written one after the other.
+// The same for a file given as parts, written one after the other;
+// `before_last`, if given, runs before the last part is written (and may
+// change its bytes).
 void write_parts_atomic(const std::filesystem::path& path,
-                        const std::vector<std::span<const std::uint8_t>>& parts);
+                        const std::vector<std::span<const std::uint8_t>>& parts,
+                        const std::function<void()>& before_last = {});
 std::vector<std::uint8_t> read_file(const std::filesystem::path& path);
 
 // Fault injection, for the tests of what a full disk leaves behind: with
