@@ -91,8 +91,7 @@ void BM_ScaleInference(benchmark::State& state) {
   Matrix act, xi, logp;
   posa::policy::GaussianPolicy::Workspace ws;
   for (auto _ : state) {
-    pi->sample(obs, rng, act, xi, ws);
-    pi->log_prob_blocks(obs, act, logp, ws);
+    pi->sample(obs, rng, act, xi, logp, ws);
     benchmark::DoNotOptimize(logp.data());
   }
 }

@@ -160,6 +160,37 @@ TEST(UnifiedSurrogate, ValueAndGradientsMatchTheDefinition) {
   EXPECT_NEAR(s.loss - p.loss, -s.cv_term, 1e-5);
 }
 
+TEST(UnifiedSurrogate, ManyBlocksMatchTheDefinition) {
+  // 150 blocks: the ratios are exponentiated 64 blocks at a time, and the
+  // last chunk is partial. Every gradient entry, the clip fraction and the
+  // approx KL against their definitions with std::exp.
+  Rng rng(6);
+  const Index k = 150, b = 7;
+  const Matrix lp_old = random_matrix(k, b, rng);
+  const Matrix lp_new = lp_old + random_matrix(k, b, rng, 0.2);
+  const Matrix adv = random_matrix(k, b, rng);
+  Matrix grad;
+  const SurrogateStats s = clipped_surrogate(lp_new, lp_old, adv, 0.2, grad);
+  EXPECT_NEAR(s.loss, reference_loss(lp_new, lp_old, adv, 0.2, nullptr, nullptr, nullptr), 1e-9);
+  long clipped = 0;
+  double kl = 0.0;
+  for (Index j = 0; j < b; ++j) {
+    double joint = 0.0;
+    for (Index r = 0; r < k; ++r) {
+      const double log_ratio = double(lp_new(r, j)) - double(lp_old(r, j));
+      const double rho = std::exp(log_ratio), a = adv(r, j);
+      const bool unclipped = rho * a <= std::clamp(rho, 0.8, 1.2) * a;
+      const double expected = unclipped ? -rho * a / static_cast<double>(b) : 0.0;
+      EXPECT_NEAR(grad(r, j), expected, 1e-6 * (1.0 + std::abs(expected))) << r << "," << j;
+      if (!(rho > 0.8 && rho < 1.2)) ++clipped;
+      joint += log_ratio;
+    }
+    kl += std::expm1(joint) - joint;
+  }
+  EXPECT_NEAR(s.clip_frac, static_cast<double>(clipped) / static_cast<double>(k * b), 1e-12);
+  EXPECT_NEAR(s.approx_kl, kl / static_cast<double>(b), 1e-9 * (1.0 + kl));
+}
+
 TEST(UnifiedSurrogate, RejectsInconsistentControlVariates) {
   const Partition part = Partition::parse(3, "0,1|2");
   const Matrix lp = Matrix::Zero(2, 4), g = Matrix::Zero(3, 4), wrong = Matrix::Zero(2, 4);

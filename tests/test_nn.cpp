@@ -510,6 +510,30 @@ TEST(Adam, FirstThreeStepsMatchHandComputation) {
   EXPECT_GT(p[1], -1.0 + 0.02);
 }
 
+TEST(Adam, LongVectorsMatchTheReferenceInEveryChunk) {
+  // 2,500 parameters: the step runs in chunks of 1,024, the last partial,
+  // and every entry must take the reference's step, with weight decay.
+  Rng rng(17);
+  const Index n = 2500;
+  AdamConfig config;
+  config.weight_decay = 0.01;
+  Adam adam(n, config);
+  ReferenceAdam ref;
+  ref.weight_decay = 0.01;
+  VectorD pr(n);
+  for (Index i = 0; i < n; ++i) pr[i] = rng.normal();
+  Vector p = pr.cast<Scalar>();
+  pr = p.cast<double>();
+  for (int t = 0; t < 3; ++t) {
+    VectorD g(n);
+    for (Index i = 0; i < n; ++i) g[i] = rng.normal();
+    const Vector gf = g.cast<Scalar>();
+    adam.step(p, gf, 0.01);
+    ref.step(pr, gf.cast<double>(), 0.01);
+  }
+  for (Index i = 0; i < n; ++i) ASSERT_NEAR(p[i], pr[i], 10 * kFloatTol) << i;
+}
+
 TEST(Adam, WeightDecayIsFoldedIntoTheGradient) {
   const double lr = 0.05;
   AdamConfig config;

@@ -122,10 +122,16 @@ struct Case {
 
 const std::vector<Case>& density_cases() {
   static const std::vector<Case> cases = {
-      {Covariance::kDiag, 7, "0,5,6|1,3|2,4"},  {Covariance::kBlock, 7, "0,5,6|1,3|2,4"},
-      {Covariance::kBlock, 7, "0,6|1,5|2,4|3"}, {Covariance::kBlock, 5, "0,1,2,3,4"},
-      {Covariance::kBlock, 4, "0|1|2|3"},       {Covariance::kDiag, 4, "0,1,2,3"},
+      {Covariance::kDiag, 7, "0,5,6|1,3|2,4"},
+      {Covariance::kBlock, 7, "0,5,6|1,3|2,4"},
+      {Covariance::kBlock, 7, "0,6|1,5|2,4|3"},
+      {Covariance::kBlock, 5, "0,1,2,3,4"},
+      {Covariance::kBlock, 4, "0|1|2|3"},
+      {Covariance::kDiag, 4, "0,1,2,3"},
       {Covariance::kBlock, 6, "0,2,4|1,3,5"},
+      // A block of 17 dims, past the size up to which the triangular
+      // solves are the policy's own loops instead of Eigen's kernels.
+      {Covariance::kBlock, 20, "0,1,2,4,5,6,7,8,9,10,11,13,14,15,16,18,19|3,12|17"},
   };
   return cases;
 }
@@ -361,6 +367,29 @@ TEST(GaussianPolicyTest, SampleIsMeanPlusFactorTimesXi) {
   MatrixD blocks;
   p.log_prob_blocks(obs, action, blocks, ws);
   EXPECT_LT((ws.z - xi).cwiseAbs().maxCoeff(), 1e-10);
+}
+
+TEST(GaussianPolicyTest, SampleGivesTheLogDensitiesOfItsDraws) {
+  // The log-densities read off xi against log_prob_blocks() of the drawn
+  // actions, for small blocks, a block of 17 dims and the diagonal factor;
+  // the draws themselves are those of sample() without them.
+  for (const Case& cs : density_cases()) {
+    SCOPED_TRACE(describe(cs));
+    Policy p = make_policy(3, cs.m, cs.cov, cs.partition, 46);
+    Rng rng(47);
+    const MatrixD obs = random_matrix(3, 5, rng);
+    Policy::Workspace ws;
+    MatrixD action, xi, logp, plain_action, plain_xi, expected;
+    Rng a(48), b(48);
+    p.sample(obs, a, action, xi, logp, ws);
+    p.sample(obs, b, plain_action, plain_xi, ws);
+    EXPECT_EQ(action, plain_action);
+    EXPECT_EQ(xi, plain_xi);
+    p.log_prob_blocks(obs, action, expected, ws);
+    ASSERT_EQ(logp.rows(), p.partition().num_blocks());
+    ASSERT_EQ(logp.cols(), 5);
+    EXPECT_LT((logp - expected).cwiseAbs().maxCoeff(), 1e-9);
+  }
 }
 
 TEST(GaussianPolicyTest, AddFactorTimesIsTheDenseFactorProduct) {

@@ -117,9 +117,8 @@ void collect(const RunSpec& spec, TrainState& state, RolloutBuffer& b, Workers& 
   Lap lap;
   for (Index t = 0; t < spec.steps_per_env(); ++t) {
     b.obs.middleCols(t * n, n) = state.obs;
-    pi.sample(state.obs, state.rng, b.act_step, b.xi_step, b.policy_ws);
+    pi.sample(state.obs, state.rng, b.act_step, b.xi_step, b.logp_step, b.policy_ws);
     b.mean.middleCols(t * n, n) = b.policy_ws.mean;
-    pi.log_prob_blocks(state.obs, b.act_step, b.logp_step, b.policy_ws);
     b.act.middleCols(t * n, n) = b.act_step;
     b.xi.middleCols(t * n, n) = b.xi_step;
     b.logp.middleCols(t * n, n) = b.logp_step;

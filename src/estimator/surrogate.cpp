@@ -34,12 +34,24 @@ SurrogateStats unified_surrogate(const Eigen::Ref<const Matrix>& logp_new,
   long clipped = 0;
   const double lo = 1.0 - clip, hi = 1.0 + clip;
   const double inv_b = 1.0 / static_cast<double>(batch);
+  // The ratios of up to kChunk blocks at a time, exponentiated as one
+  // vectorised array expression (on the stack): std::exp one block at a
+  // time was the update's largest cost after its matrix products at
+  // hundreds of blocks.
+  constexpr Index kChunk = 64;
+  Eigen::Array<double, Eigen::Dynamic, 1, 0, kChunk, 1> log_ratios, ratios;
   for (Index b = 0; b < batch; ++b) {
     double joint_log_ratio = 0.0;
     for (Index j = 0; j < k; ++j) {
-      const double log_ratio =
-          static_cast<double>(logp_new(j, b)) - static_cast<double>(logp_old(j, b));
-      const double rho = std::exp(log_ratio);
+      const Index c = j % kChunk;
+      if (c == 0) {
+        const Index w = std::min(kChunk, k - j);
+        log_ratios = logp_new.col(b).segment(j, w).cast<double>().array() -
+                     logp_old.col(b).segment(j, w).cast<double>().array();
+        ratios = log_ratios.exp();
+      }
+      const double log_ratio = log_ratios[c];
+      const double rho = ratios[c];
       const double a = advantages(j, b);
       const double unclipped = rho * a;
       const double clipped_value = std::clamp(rho, lo, hi) * a;

@@ -1,5 +1,6 @@
 #include "posa/nn/adam.hpp"
 
+#include <algorithm>
 #include <cmath>
 
 #include "posa/core/error.hpp"
@@ -33,14 +34,21 @@ void Adam::step(Eigen::Ref<Vector> params, const Eigen::Ref<const Vector>& grad,
   const auto sqrt_c2 = static_cast<Scalar>(std::sqrt(c2));
   const auto eps = static_cast<Scalar>(config_.epsilon);
   // Array expressions, so that Eigen vectorises the square root and the
-  // division (a scalar loop with std::sqrt does not vectorise: errno).
-  auto m = m_.array();
-  auto v = v_.array();
-  auto p = params.array();
-  const auto g = grad.array() + wd * p;
-  m = b1 * m + one_minus_b1 * g;
-  v = b2 * v + one_minus_b2 * g.square();
-  p -= step * m / (v.sqrt() / sqrt_c2 + eps);
+  // division (a scalar loop with std::sqrt does not vectorise: errno), in
+  // chunks that stay in the L1 cache between the three statements: over
+  // whole vectors each statement streamed its operands from memory again.
+  constexpr Index kChunk = 1024;
+  const Index n = m_.size();
+  for (Index at = 0; at < n; at += kChunk) {
+    const Index w = std::min(kChunk, n - at);
+    auto m = m_.segment(at, w).array();
+    auto v = v_.segment(at, w).array();
+    auto p = params.segment(at, w).array();
+    const auto g = grad.segment(at, w).array() + wd * p;
+    m = b1 * m + one_minus_b1 * g;
+    v = b2 * v + one_minus_b2 * g.square();
+    p -= step * m / (v.sqrt() / sqrt_c2 + eps);
+  }
 }
 
 void Adam::set_state(long t, Vector first_moment, Vector second_moment) {

@@ -65,8 +65,10 @@ const typename MlpT<T>::Mat& MlpT<T>::forward(const T* params, const Eigen::Ref<
   prepare(cache);
   Mat& h = cache.out[0];
   h.resize(sizes_[1], x.cols());
-  h.noalias() = weight(params, 0) * x;
-  h.colwise() += bias(params, 0);
+  // The bias first and the product added to it: `=` would zero h before
+  // the product accumulates into it, and the bias would take another pass.
+  h.colwise() = bias(params, 0);
+  h.noalias() += weight(params, 0) * x;
   return forward_rest(params, cache);
 }
 
@@ -97,8 +99,8 @@ const typename MlpT<T>::Mat& MlpT<T>::forward_rest(const T* params, Cache& cache
     Mat& h = cache.out[l];
     if (l > 0) {
       h.resize(sizes_[l + 1], batch);
-      h.noalias() = weight(params, static_cast<Index>(l)) * cache.out[l - 1];
-      h.colwise() += bias(params, static_cast<Index>(l));
+      h.colwise() = bias(params, static_cast<Index>(l));
+      h.noalias() += weight(params, static_cast<Index>(l)) * cache.out[l - 1];
     }
     if (l + 1 < layers) {
       if (activation_ == Activation::kTanh) {
@@ -120,35 +122,39 @@ void MlpT<T>::backward(const T* params, const Eigen::Ref<const Mat>& x, Cache& c
                "backward called without a matching forward pass");
   POSA_REQUIRE(grad_out.rows() == output_size() && grad_out.cols() == x.cols(),
                "output gradient has the wrong shape");
-  for (size_t l = layers; l-- > 0;) {
+  // Layer l's parameter gradients and the gradient of its input, from d,
+  // the gradient of its pre-activation.
+  const auto layer = [&](size_t l, const Eigen::Ref<const Mat>& d) {
     const auto li = static_cast<Index>(l);
-    Mat& delta = cache.delta[l];
-    if (l + 1 == layers) {
-      delta = grad_out;
-    } else {
-      // cache.delta[l] already holds W_{l+1}^T delta_{l+1}; apply the activation's derivative.
-      const auto& h = cache.out[l].array();
-      if (activation_ == Activation::kTanh) {
-        delta.array() *= (T(1) - h.square());
-      } else {
-        delta.array() *= (h > T(0)).template cast<T>();
-      }
-    }
     Eigen::Map<Mat> gw(grad_params + offsets_[l], sizes_[l + 1], sizes_[l]);
     Eigen::Map<Vec> gb(grad_params + offsets_[l] + sizes_[l + 1] * sizes_[l], sizes_[l + 1]);
     if (l == 0) {
-      gw.noalias() += delta * x.transpose();
+      gw.noalias() += d * x.transpose();
     } else {
-      gw.noalias() += delta * cache.out[l - 1].transpose();
+      gw.noalias() += d * cache.out[l - 1].transpose();
     }
-    gb.noalias() += delta.rowwise().sum();
+    gb.noalias() += d.rowwise().sum();
     if (l > 0) {
       cache.delta[l - 1].resize(sizes_[l], x.cols());
-      cache.delta[l - 1].noalias() = weight(params, li).transpose() * delta;
+      cache.delta[l - 1].noalias() = weight(params, li).transpose() * d;
     } else if (grad_input != nullptr) {
       grad_input->resize(sizes_[0], x.cols());
-      grad_input->noalias() = weight(params, 0).transpose() * delta;
+      grad_input->noalias() = weight(params, 0).transpose() * d;
     }
+  };
+  // The output layer reads grad_out as it is (a copy of it would be the
+  // size of the output, 10,001 rows for the critic at 1,000 dims).
+  layer(layers - 1, grad_out);
+  for (size_t l = layers - 1; l-- > 0;) {
+    // cache.delta[l] holds W_{l+1}^T delta_{l+1}; apply the activation's derivative.
+    Mat& delta = cache.delta[l];
+    const auto& h = cache.out[l].array();
+    if (activation_ == Activation::kTanh) {
+      delta.array() *= (T(1) - h.square());
+    } else {
+      delta.array() *= (h > T(0)).template cast<T>();
+    }
+    layer(l, delta);
   }
 }
 

@@ -11,6 +11,49 @@ namespace {
 
 constexpr double kLog2Pi = 1.8378770664093453;  // log(2 pi)
 
+// Blocks of at most this many dims take the loops below instead of Eigen's
+// triangular kernels, which pack and block their operands whatever the
+// size: a call on a block of 2 dims and 4 columns took about 1 us, and
+// asdg's partitions at 1,000 dims have hundreds of blocks of 1 to 5 dims.
+constexpr Index kSmallBlock = 16;
+
+// For a small lower-triangular l (n x n, column-major) and one column's n
+// values at x. The callers run these column by column over all the small
+// blocks: block by block over the columns, each block's values would be
+// read at a stride of act_dim floats (4 KB at 1,000 dims, so that every
+// read falls in the same set of the L1 cache).
+// y = l x (y and x distinct).
+template <class T>
+void small_lower_times(const T* l, Index n, const T* x, T* y) {
+  for (Index i = 0; i < n; ++i) {
+    T acc = T(0);
+    for (Index k = 0; k <= i; ++k) acc += l[k * n + i] * x[k];
+    y[i] = acc;
+  }
+}
+
+// x = l^{-1} x, by forward substitution, with inv the n values 1 / l_ii
+// (a division per value would cost more than the rest of a small block's
+// solve).
+template <class T>
+void small_lower_solve(const T* l, const T* inv, Index n, T* x) {
+  for (Index i = 0; i < n; ++i) {
+    T s = x[i];
+    for (Index k = 0; k < i; ++k) s -= l[k * n + i] * x[k];
+    x[i] = s * inv[i];
+  }
+}
+
+// x = l^{-T} x, by back substitution.
+template <class T>
+void small_lower_transpose_solve(const T* l, const T* inv, Index n, T* x) {
+  for (Index i = n - 1; i >= 0; --i) {
+    T s = x[i];
+    for (Index k = i + 1; k < n; ++k) s -= l[i * n + k] * x[k];
+    x[i] = s * inv[i];
+  }
+}
+
 // The group (0 .. groups-1) of unit u of a layer of n units split into
 // `groups` contiguous groups whose sizes differ by at most one.
 Index unit_group(Index u, Index n, Index groups) {
@@ -250,9 +293,35 @@ void GaussianPolicyT<T>::scatter_rows(const Mat& rows, Eigen::Ref<Mat> x) const 
 }
 
 template <class T>
-void GaussianPolicyT<T>::solve_rows(const Vec& packed, Mat& rows, bool transpose) const {
-  for (int k = 0; k < partition_.num_blocks(); ++k) {
-    const Index n = block_start_[static_cast<size_t>(k) + 1] - block_start_[static_cast<size_t>(k)];
+void GaussianPolicyT<T>::solve_rows(const Vec& packed, Mat& rows, bool transpose,
+                                    Vec& inv_diag) const {
+  const int num_blocks = partition_.num_blocks();
+  const auto size = [&](int k) {
+    return block_start_[static_cast<size_t>(k) + 1] - block_start_[static_cast<size_t>(k)];
+  };
+  inv_diag.resize(act_dim());
+  for (int k = 0; k < num_blocks; ++k) {
+    const Index n = size(k), start = block_start_[static_cast<size_t>(k)];
+    const T* l = packed.data() + packed_start_[static_cast<size_t>(k)];
+    for (Index i = 0; i < n; ++i) inv_diag[start + i] = T(1) / l[i * n + i];
+  }
+  for (Index b = 0; b < rows.cols(); ++b) {
+    T* x = rows.col(b).data();
+    for (int k = 0; k < num_blocks; ++k) {
+      const Index n = size(k);
+      if (n > kSmallBlock) continue;
+      const T* l = packed.data() + packed_start_[static_cast<size_t>(k)];
+      const Index start = block_start_[static_cast<size_t>(k)];
+      if (transpose) {
+        small_lower_transpose_solve(l, inv_diag.data() + start, n, x + start);
+      } else {
+        small_lower_solve(l, inv_diag.data() + start, n, x + start);
+      }
+    }
+  }
+  for (int k = 0; k < num_blocks; ++k) {
+    const Index n = size(k);
+    if (n <= kSmallBlock) continue;
     const Eigen::Map<const Mat> lk(packed.data() + packed_start_[static_cast<size_t>(k)], n, n);
     auto block = rows.middleRows(block_start_[static_cast<size_t>(k)], n);
     if (transpose) {
@@ -265,14 +334,20 @@ void GaussianPolicyT<T>::solve_rows(const Vec& packed, Mat& rows, bool transpose
 
 template <class T>
 void GaussianPolicyT<T>::add_factor_gradient(const Mat& u_rows, const Mat& v_rows, T* grad,
-                                             Mat& block_grad) const {
+                                             Workspace& ws) const {
   const Index m = act_dim();
   const auto log_l = log_std();
   T* g_log_l = grad + net_.num_params();
+  // The entries below come from dot products of rows of u and v over the
+  // batch: of their transposes' columns, which are contiguous (a row of
+  // an act_dim x batch matrix is read at a stride of act_dim).
+  ws.u_t = u_rows.transpose();
+  ws.v_t = v_rows.transpose();
+  const Mat& u = ws.u_t;
+  const Mat& v = ws.v_t;
   // d(log L_ii): dJ/dL_ii L_ii.
   if (config_.covariance == Covariance::kDiag) {
-    for (Index i = 0; i < m; ++i)
-      g_log_l[i] += u_rows.row(i).dot(v_rows.row(i)) * std::exp(log_l(i));
+    for (Index i = 0; i < m; ++i) g_log_l[i] += u.col(i).dot(v.col(i)) * std::exp(log_l(i));
     return;
   }
   // A block this large takes its n x n products from one matrix product, a
@@ -284,20 +359,21 @@ void GaussianPolicyT<T>::add_factor_gradient(const Mat& u_rows, const Mat& v_row
     const Index start = block_start_[static_cast<size_t>(k)];
     T* g_free = grad + free_start_[static_cast<size_t>(k)];
     if (n >= kProductFrom) {
-      block_grad.resize(n, n);
-      block_grad.noalias() = u_rows.middleRows(start, n) * v_rows.middleRows(start, n).transpose();
+      ws.block_grad.resize(n, n);
+      ws.block_grad.noalias() =
+          u_rows.middleRows(start, n) * v_rows.middleRows(start, n).transpose();
       for (Index j = 0; j < n; ++j) {
         const int dj = dims[static_cast<size_t>(j)];
-        g_log_l[dj] += block_grad(j, j) * std::exp(log_l(dj));
-        for (Index i = j + 1; i < n; ++i) *g_free++ += block_grad(i, j);
+        g_log_l[dj] += ws.block_grad(j, j) * std::exp(log_l(dj));
+        for (Index i = j + 1; i < n; ++i) *g_free++ += ws.block_grad(i, j);
       }
       continue;
     }
     for (Index j = 0; j < n; ++j) {
       const int dj = dims[static_cast<size_t>(j)];
-      const auto vj = v_rows.row(start + j);
-      g_log_l[dj] += u_rows.row(start + j).dot(vj) * std::exp(log_l(dj));
-      for (Index i = j + 1; i < n; ++i) *g_free++ += u_rows.row(start + i).dot(vj);
+      const auto vj = v.col(start + j);
+      g_log_l[dj] += u.col(start + j).dot(vj) * std::exp(log_l(dj));
+      for (Index i = j + 1; i < n; ++i) *g_free++ += u.col(start + i).dot(vj);
     }
   }
 }
@@ -363,6 +439,13 @@ void GaussianPolicyT<T>::sample(const Eigen::Ref<const Mat>& obs, Rng& rng, Mat&
 }
 
 template <class T>
+void GaussianPolicyT<T>::sample(const Eigen::Ref<const Mat>& obs, Rng& rng, Mat& action, Mat& xi,
+                                Mat& log_probs, Workspace& ws) const {
+  sample(obs, rng, action, xi, ws);
+  block_log_densities(xi, log_probs, ws.block_constant);
+}
+
+template <class T>
 void GaussianPolicyT<T>::add_factor_times(const Eigen::Ref<const Mat>& xi, Mat& out,
                                           Workspace& ws) const {
   POSA_REQUIRE(xi.rows() == act_dim() && out.rows() == act_dim() && out.cols() == xi.cols(),
@@ -374,9 +457,20 @@ void GaussianPolicyT<T>::add_factor_times(const Eigen::Ref<const Mat>& xi, Mat& 
   }
   gather_rows(xi, ws.rows);
   ws.rows_out.resize(ws.rows.rows(), ws.rows.cols());
-  for (int k = 0; k < partition_.num_blocks(); ++k) {
-    const Index start = block_start_[static_cast<size_t>(k)];
-    const Index n = block_start_[static_cast<size_t>(k) + 1] - start;
+  const int num_blocks = partition_.num_blocks();
+  const auto size = [&](int k) {
+    return block_start_[static_cast<size_t>(k) + 1] - block_start_[static_cast<size_t>(k)];
+  };
+  for (Index b = 0; b < ws.rows.cols(); ++b)
+    for (int k = 0; k < num_blocks; ++k) {
+      const Index n = size(k), start = block_start_[static_cast<size_t>(k)];
+      if (n > kSmallBlock) continue;
+      small_lower_times(ws.packed.data() + packed_start_[static_cast<size_t>(k)], n,
+                        &ws.rows(start, b), &ws.rows_out(start, b));
+    }
+  for (int k = 0; k < num_blocks; ++k) {
+    const Index n = size(k), start = block_start_[static_cast<size_t>(k)];
+    if (n <= kSmallBlock) continue;
     const Eigen::Map<const Mat> lk(ws.packed.data() + packed_start_[static_cast<size_t>(k)], n, n);
     ws.rows_out.middleRows(start, n).noalias() =
         lk.template triangularView<Eigen::Lower>() * ws.rows.middleRows(start, n);
@@ -403,23 +497,31 @@ void GaussianPolicyT<T>::log_prob_blocks(const Eigen::Ref<const Mat>& obs,
     // L is block-diagonal up to a permutation: each block's whitened
     // residual is one small triangular solve on its rows.
     gather_rows(ws.z, ws.z_rows);
-    solve_rows(ws.packed, ws.z_rows, false);
+    solve_rows(ws.packed, ws.z_rows, false, ws.inv_diag);
     scatter_rows(ws.z_rows, ws.z);
   }
+  block_log_densities(ws.z, out, ws.block_constant);
+}
+
+template <class T>
+void GaussianPolicyT<T>::block_log_densities(const Mat& z, Mat& out, Vec& constants) const {
   const auto log_l = log_std();
   const int num_blocks = partition_.num_blocks();
-  out.resize(num_blocks, obs.cols());
+  out.resize(num_blocks, z.cols());
+  constants.resize(num_blocks);
   for (int k = 0; k < num_blocks; ++k) {
     const auto& dims = partition_.block(k);
     T log_det = T(0);
     for (int d : dims) log_det += log_l(d);
-    const T constant = -log_det - T(0.5) * static_cast<T>(dims.size() * kLog2Pi);
-    for (Index b = 0; b < obs.cols(); ++b) {
-      T sq = T(0);
-      for (int d : dims) sq += ws.z(d, b) * ws.z(d, b);
-      out(k, b) = constant - T(0.5) * sq;
-    }
+    constants[k] = -log_det - T(0.5) * static_cast<T>(dims.size() * kLog2Pi);
   }
+  // Column by column: z's columns are contiguous.
+  for (Index b = 0; b < z.cols(); ++b)
+    for (int k = 0; k < num_blocks; ++k) {
+      T sq = T(0);
+      for (int d : partition_.block(k)) sq += z(d, b) * z(d, b);
+      out(k, b) = constants[k] - T(0.5) * sq;
+    }
 }
 
 template <class T>
@@ -452,24 +554,26 @@ void GaussianPolicyT<T>::backward(const Eigen::Ref<const Mat>& obs, Workspace& w
     // With g_ib = upstream of dim i's block: dJ/dz = -g o z, so
     // dJ/dmu = u := L^{-T} (g o z) and dJ/dL = u z^T; the log-determinant
     // adds -sum_b g_ib to dJ/d(log L_ii).
+    const Mat& g = *up.log_prob;
     ws.weighted.resize(m, batch);
-    for (Index i = 0; i < m; ++i) {
-      const int k = partition_.block_of(static_cast<int>(i));
-      ws.weighted.row(i) = up.log_prob->row(k).cwiseProduct(ws.z.row(i));
-      grad_log_l[i] -= up.log_prob->row(k).sum();
-    }
+    for (Index b = 0; b < batch; ++b)
+      for (Index i = 0; i < m; ++i)
+        ws.weighted(i, b) = g(partition_.block_of(static_cast<int>(i)), b) * ws.z(i, b);
+    ws.block_constant = g.rowwise().sum();
+    for (Index i = 0; i < m; ++i)
+      grad_log_l[i] -= ws.block_constant[partition_.block_of(static_cast<int>(i))];
     if (diag) {
       ws.weighted.array().colwise() /= ws.packed.array();
       ws.grad_mean += ws.weighted;
-      add_factor_gradient(ws.weighted, ws.z, grad, ws.block_grad);
+      add_factor_gradient(ws.weighted, ws.z, grad, ws);
     } else {
       POSA_REQUIRE(ws.z_rows.cols() == batch,
                    "policy backward needs the preceding log_prob_blocks()");
       gather_rows(ws.weighted, ws.rows);
-      solve_rows(ws.packed, ws.rows, true);
+      solve_rows(ws.packed, ws.rows, true, ws.inv_diag);
       scatter_rows(ws.rows, ws.weighted);
       ws.grad_mean += ws.weighted;
-      add_factor_gradient(ws.rows, ws.z_rows, grad, ws.block_grad);
+      add_factor_gradient(ws.rows, ws.z_rows, grad, ws);
     }
   }
   if (up.reparam != nullptr) {
@@ -479,11 +583,11 @@ void GaussianPolicyT<T>::backward(const Eigen::Ref<const Mat>& obs, Workspace& w
                  "reparameterised gradient and xi must be act_dim x batch");
     ws.grad_mean += *up.reparam;
     if (diag) {
-      add_factor_gradient(*up.reparam, *up.xi, grad, ws.block_grad);
+      add_factor_gradient(*up.reparam, *up.xi, grad, ws);
     } else {
       gather_rows(*up.reparam, ws.rows);
       gather_rows(*up.xi, ws.rows_out);
-      add_factor_gradient(ws.rows, ws.rows_out, grad, ws.block_grad);
+      add_factor_gradient(ws.rows, ws.rows_out, grad, ws);
     }
   }
   // The entropy's gradient: dH/d(log L_ii) = 1.

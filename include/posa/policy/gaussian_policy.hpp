@@ -95,10 +95,13 @@ class GaussianPolicyT {
     // triangle, column-major, after block k-1's), or its diagonal (act_dim
     // values) for `diag`; written by every call that applies L.
     Vec packed;
-    Mat rows;        // scratch, act_dim x batch, rows in block order
-    Mat rows_out;    // scratch, act_dim x batch, rows in block order
-    Mat z_rows;      // z with its rows in block order (`block`), for backward()
-    Mat block_grad;  // scratch: one large block's dJ/dL_k
+    Mat rows;            // scratch, act_dim x batch, rows in block order
+    Mat rows_out;        // scratch, act_dim x batch, rows in block order
+    Mat z_rows;          // z with its rows in block order (`block`), for backward()
+    Mat block_grad;      // scratch: one large block's dJ/dL_k
+    Mat u_t, v_t;        // scratch, batch x act_dim: the two factors of dJ/dL, transposed
+    Vec inv_diag;        // scratch, act_dim: 1 / L_ii in block order
+    Vec block_constant;  // scratch, K: each block's log-density constant, or upstream sum
   };
 
   // What backward() propagates: J = sum_{k,b} log_prob[k,b] * lp_k(a_b|s_b)
@@ -173,6 +176,13 @@ class GaussianPolicyT {
   // a = mu(s) + L xi with xi ~ N(0, I) drawn from rng column by column.
   void sample(const Eigen::Ref<const Mat>& obs, Rng& rng, Mat& action, Mat& xi,
               Workspace& ws) const;
+  // The same, and each block's log-density of the drawn action into
+  // log_probs (K x batch): since L^{-1} (a - mu) = xi, it is read off xi,
+  // log pi_k = -sum_{i in B_k} log L_ii - |B_k| log(2 pi) / 2 - |xi_{B_k}|^2 / 2,
+  // without the second pass through the mean network and the solve that
+  // log_prob_blocks() makes (it agrees with it to rounding).
+  void sample(const Eigen::Ref<const Mat>& obs, Rng& rng, Mat& action, Mat& xi, Mat& log_probs,
+              Workspace& ws) const;
   // out += L xi (act_dim x batch each), block by block.
   void add_factor_times(const Eigen::Ref<const Mat>& xi, Mat& out, Workspace& ws) const;
 
@@ -211,12 +221,17 @@ class GaussianPolicyT {
   // Rows of x (act_dim x batch) in block order into `rows`, and back.
   void gather_rows(const Eigen::Ref<const Mat>& x, Mat& rows) const;
   void scatter_rows(const Mat& rows, Eigen::Ref<Mat> x) const;
+  // out (K x batch): log pi_k = -sum_{i in B_k} log L_ii - |B_k| log(2 pi) / 2
+  // - |z_{B_k}|^2 / 2 of whitened residuals z (act_dim x batch, dim order).
+  // `constants` (K) is scratch.
+  void block_log_densities(const Mat& z, Mat& out, Vec& constants) const;
   // x = L^{-1} x or x = L^{-T} x with x's rows in block order (`block`).
-  void solve_rows(const Vec& packed, Mat& rows, bool transpose) const;
+  // inv_diag (act_dim) is scratch: 1 / L_ii in block order.
+  void solve_rows(const Vec& packed, Mat& rows, bool transpose, Vec& inv_diag) const;
   // grad (num_params() values) += the covariance parameters' part of
   // dJ/dL = u v^T, with u and v act_dim x batch (rows in block order for
   // `block`, else in dim order).
-  void add_factor_gradient(const Mat& u_rows, const Mat& v_rows, T* grad, Mat& block_grad) const;
+  void add_factor_gradient(const Mat& u_rows, const Mat& v_rows, T* grad, Workspace& ws) const;
 
   GaussianPolicyConfig config_;
   Partition partition_;
