@@ -35,9 +35,9 @@ SurrogateStats unified_surrogate(const Eigen::Ref<const Matrix>& logp_new,
   const double lo = 1.0 - clip, hi = 1.0 + clip;
   const double inv_b = 1.0 / static_cast<double>(batch);
   // The ratios of up to kChunk blocks at a time, exponentiated as one
-  // vectorised array expression (on the stack): std::exp one block at a
-  // time was the update's largest cost after its matrix products at
-  // hundreds of blocks.
+  // vectorised array expression (on the stack): std::exp one block and
+  // sample at a time took 16% of the policy gradient's time at m = 400 in
+  // a profile (docs/RESULTS.md, "The critic's block values...").
   constexpr Index kChunk = 64;
   Eigen::Array<double, Eigen::Dynamic, 1, 0, kChunk, 1> log_ratios, ratios;
   for (Index b = 0; b < batch; ++b) {

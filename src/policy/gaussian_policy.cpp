@@ -13,8 +13,9 @@ constexpr double kLog2Pi = 1.8378770664093453;  // log(2 pi)
 
 // Blocks of at most this many dims take the loops below instead of Eigen's
 // triangular kernels, which pack and block their operands whatever the
-// size: a call on a block of 2 dims and 4 columns took about 1 us, and
-// asdg's partitions at 1,000 dims have hundreds of blocks of 1 to 5 dims.
+// size: asdg's partitions at 1,000 dims have hundreds of blocks of 1 to 5
+// dims, and with a kernel call per block its inference on PointMass-n500
+// took 331-347 ms an iteration against ppo's 112-117 (docs/RESULTS.md).
 constexpr Index kSmallBlock = 16;
 
 // For a small lower-triangular l (n x n, column-major) and one column's n
