@@ -15,7 +15,7 @@ constexpr double kLog2Pi = 1.8378770664093453;  // log(2 pi)
 // triangular kernels, which pack and block their operands whatever the
 // size: asdg's partitions at 1,000 dims have hundreds of blocks of 1 to 5
 // dims, and with a kernel call per block its inference on PointMass-n500
-// took 331-347 ms an iteration against ppo's 112-117 (docs/RESULTS.md).
+// took 331-347 ms an iteration against ppo's 112-118 (docs/RESULTS.md).
 constexpr Index kSmallBlock = 16;
 
 // For a small lower-triangular l (n x n, column-major) and one column's n
