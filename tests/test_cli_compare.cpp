@@ -107,7 +107,7 @@ TEST(CliCompare, InterruptedCompareResumes) {
   fs::create_directories(d);
   const fs::path cfg = d / "small.toml";
   std::ofstream(cfg) << "envs = 2\nsteps-per-iteration = 512\nminibatches = 8\nepochs = 4\n"
-                        "checkpoint-every = 1\n";
+                        "checkpoint-every = 1\ncheckpoint-seconds = 0\n";
   const std::string args =
       "compare --env Hopper-v4 --estimators ppo --seeds 1,2 --steps 16384 "
       "--train-config " +
@@ -175,7 +175,7 @@ TEST(CliCompare, ChecksEverySettingOfAnExistingRun) {
   int checked = 0;
   for (const algo::Setting& s : algo::settings()) {
     for (const char* own : {"env", "env_arg", "env_plugin", "estimator", "seed", "steps", "threads",
-                            "checkpoint_every", "snapshot_every"})
+                            "checkpoint_every", "checkpoint_seconds", "snapshot_every"})
       if (s.name == own) goto next;
     {
       const auto [value, other] = arm_and_other(s);

@@ -37,15 +37,16 @@ using testing::run_shell;
 using testing::shell_quote;
 
 // Four iterations of 256 steps, an evaluation every second one: every
-// file of a run directory is written (config, both logs, checkpoint and
-// best.posa).
+// file of a run directory is written (config, both logs, a checkpoint
+// after every iteration and best.posa).
 const std::string kRun =
     "train --env Quadratic-m4-k2 --envs 2 --threads 1 --steps-per-iteration 256 --minibatches 4 "
-    "--epochs 2 --seed 7 --eval-every 2 --eval-episodes 2 --quiet --steps 1024";
-// Long enough (40 iterations) to be killed part way.
+    "--epochs 2 --seed 7 --eval-every 2 --eval-episodes 2 --checkpoint-seconds 0 --quiet "
+    "--steps 1024";
+// Long enough (40 iterations) to be killed part way, after any checkpoint.
 const std::string kLong =
     "train --env Quadratic-m4-k2 --envs 2 --threads 1 --steps-per-iteration 256 --minibatches 4 "
-    "--epochs 8 --seed 7 --quiet --steps 10240";
+    "--epochs 8 --seed 7 --checkpoint-seconds 0 --quiet --steps 10240";
 
 // Under the sanitizers (about 5x slower per process) the disk-full loop
 // fails every other write and the kill loop runs 3 times, not 6: the
@@ -280,9 +281,8 @@ TEST(FaultInjection, ResumeKeepsTheRunsSettingsAndExtendsOnlyItsLength) {
   for (const Case& c : {
            Case{" --learning-rate 0.001",
                 "--learning-rate 0.001 differs from the run's config (0.0003): a resumed run "
-                "keeps its settings; only --steps, --threads, --checkpoint-every, --snapshot-every "
-                "may "
-                "change"},
+                "keeps its settings; only --steps, --threads, --checkpoint-every, "
+                "--checkpoint-seconds, --snapshot-every may change"},
            Case{" --env Quadratic-m6-k2",
                 "--env Quadratic-m6-k2 differs from the run's config "
                 "(Quadratic-m4-k2)"},
@@ -339,7 +339,7 @@ TEST(FaultInjection, SecondCtrlCStopsAtOnceWithTheCheckpointIntact) {
   // second one (past the first's checkpoint, where a stop is taken at once).
   const std::string train =
       "train --env Hopper-v4 --envs 4 --threads 1 --steps-per-iteration 32768 --minibatches 8 "
-      "--epochs 2 --quiet --out " +
+      "--epochs 2 --checkpoint-seconds 0 --quiet --out " +
       d.string();
   const std::string out = d.string() + ".out";
   const std::string script =

@@ -69,6 +69,36 @@ TEST(Loop, StopsWhenAskedAndResumesToTheUninterruptedRun) {
   fs::remove_all(cut);
 }
 
+// The ordinary checkpoint waits for checkpoint_every iterations and
+// checkpoint_seconds of the loop's clock since the last save; the last
+// iteration saves whatever the clock says.
+TEST(Loop, CheckpointsOnceItsIntervalHasPassed) {
+  const auto saved_after_each = [](double seconds) {
+    const fs::path d = testing::fresh_dir("loop-interval");
+    RunSpec spec = small_spec();  // 6 iterations
+    spec.checkpoint_every = 2;
+    spec.checkpoint_seconds = seconds;
+    Trainer t(spec);
+    RunDirectory dir = RunDirectory::create(d, false);
+    dir.start(t.spec(), -1);
+    double clock = 100;
+    std::vector<int> saved;  // the checkpoint's iteration after each iteration
+    LoopHooks hooks;
+    hooks.clock = [&] { return clock; };
+    hooks.after_iteration = [&](const IterationStats&) {
+      saved.push_back(read_policy(d).iteration);
+      clock += 4;  // every iteration takes four seconds
+    };
+    EXPECT_EQ(run_loop(t, &dir, hooks), LoopEnd::kDone);
+    fs::remove_all(d);
+    return saved;
+  };
+  EXPECT_EQ(saved_after_each(0), (std::vector<int>{0, 2, 2, 4, 4, 6}));
+  // 4 s since the save at 0 as iteration 2 ends, 12 s as 4 ends; 6 is the last.
+  EXPECT_EQ(saved_after_each(10), (std::vector<int>{0, 0, 0, 4, 4, 6}));
+  EXPECT_EQ(saved_after_each(1e9), (std::vector<int>{0, 0, 0, 0, 0, 6}));
+}
+
 // snapshot_every keeps the checkpoint each time the run passes a multiple
 // of it; each snapshot is the checkpoint a run stopped there would have.
 TEST(Loop, KeepsSnapshotsThatAreTheCheckpointsOfTheirIteration) {

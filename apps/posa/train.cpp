@@ -184,8 +184,8 @@ void register_train(CLI::App& app) {
   add_run_settings(sub, opt->config, &opt->given);
   sub->add_option("--out", opt->out, "Run directory (default runs/<env>-<estimator>-s<seed>)");
   sub->add_option("--resume", opt->resume,
-                  "Continue the run in this directory (with its settings; --steps, --threads and "
-                  "--checkpoint-every may change)");
+                  "Continue the run in this directory (with its settings; --steps, --threads, "
+                  "--checkpoint-every, --checkpoint-seconds and --snapshot-every may change)");
   sub->add_flag("--quiet", opt->quiet, "No progress output");
   sub->add_flag("--overwrite", opt->overwrite, "Replace a run already in --out");
   add_command(sub, [opt] { return run_train(*opt); });

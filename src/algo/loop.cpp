@@ -2,6 +2,7 @@
 
 #include <unistd.h>
 
+#include <chrono>
 #include <csignal>
 
 #include "posa/core/error.hpp"
@@ -51,6 +52,22 @@ bool passes_multiple(long before, long after, long every) {
   return every > 0 && after / every > before / every;
 }
 
+// Seconds on the hooks' clock, else on the steady clock.
+double now(const LoopHooks& hooks) {
+  if (hooks.clock) return hooks.clock();
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+
+// Whether iteration `iteration` owes its ordinary checkpoint:
+// checkpoint_every iterations and checkpoint_seconds of wall clock since
+// the last save. The clocks are one per rank, so the ranks agree through
+// comm.any and save together (a save is a collective).
+bool checkpoint_due(const RunSpec& spec, int iteration, double since_save,
+                    dist::Communicator& comm) {
+  if (iteration % spec.checkpoint_every != 0) return false;
+  return spec.checkpoint_seconds <= 0 || comm.any(since_save >= spec.checkpoint_seconds);
+}
+
 }  // namespace
 
 StopOnSignals::StopOnSignals() {
@@ -75,14 +92,18 @@ LoopEnd run_loop(Trainer& trainer, RunDirectory* dir, const LoopHooks& hooks) {
   const RunSpec& spec = trainer.spec();
   io::Checkpoint ck;
   if (trainer.iteration() == 0) save(trainer, dir, ck);
+  double saved_at = now(hooks);
   const auto stop = [&] { return comm.any(hooks.stop && hooks.stop()); };
   while (!trainer.done() && !stop()) {
     const long steps_before = trainer.total_steps();
     const IterationStats s = trainer.iterate();
     if (dir != nullptr) dir->log(s);
     const bool snapshot = passes_multiple(steps_before, s.total_steps, spec.snapshot_every);
-    if (snapshot || s.iteration % spec.checkpoint_every == 0 || trainer.done())
+    if (snapshot || trainer.done() ||
+        checkpoint_due(spec, s.iteration, now(hooks) - saved_at, comm)) {
       save(trainer, dir, ck, snapshot);
+      saved_at = now(hooks);
+    }
     if (hooks.after_iteration) hooks.after_iteration(s);
   }
   if (trainer.done()) return LoopEnd::kDone;

@@ -383,7 +383,7 @@ void set_setting(RunSpec& spec, std::string_view name, std::string_view text) {
 
 bool may_change_on_resume(std::string_view name) {
   return name == "steps" || name == "threads" || name == "checkpoint_every" ||
-         name == "snapshot_every";
+         name == "checkpoint_seconds" || name == "snapshot_every";
 }
 
 long RunSpec::num_iterations() const {

@@ -1,7 +1,8 @@
 #pragma once
 // The training loop of a run directory, as steps stacked around
 // Trainer::iterate(): the progress row, the checkpoint every
-// checkpoint_every iterations and at the end, the snapshots (a kept copy
+// checkpoint_every iterations once checkpoint_seconds have passed since the
+// last one, and at the end, the snapshots (a kept copy
 // of the checkpoint each time the steps pass a multiple of
 // snapshot_every), the stop request (Ctrl-C),
 // and the caller's own hooks. `posa train` is this loop with a progress
@@ -37,6 +38,9 @@ struct LoopHooks {
   // Asked before every iteration; true stops the run (saved). In a
   // distributed run the ranks stop together when any asks.
   std::function<bool()> stop;
+  // The clock checkpoint_seconds is measured on, in seconds; null: the
+  // steady clock.
+  std::function<double()> clock;
 };
 
 enum class LoopEnd { kDone, kStopped };

@@ -48,6 +48,9 @@ using Strings = std::vector<std::string>;
   X(envs, int, 4, "", range(1, 4096), "parallel environments of each process")                     \
   X(threads, int, 2, "", range(1, 256), "threads stepping the environments and running updates")   \
   X(checkpoint_every, int, 1, "iterations", at_least(1), "checkpoint interval")                    \
+  X(checkpoint_seconds, double, 60, "seconds", at_least(0),                                        \
+    "and at least this much wall clock since the last checkpoint (0: every checkpoint_every "      \
+    "iterations); the last iteration, a stop and a snapshot always save")                          \
   X(snapshot_every, long, 0, "environment steps", at_least(0),                                   \
     "also keep the checkpoint each time the run passes a multiple of N steps, as "                 \
     "DIR/snapshots/steps_NNNNNNNNN.posa (0: never)")                                               \
@@ -218,7 +221,7 @@ void set_setting(RunSpec& spec, std::string_view name, std::string_view text);
 
 // Whether a setting may differ when a run is resumed: how long it runs
 // (steps, to extend it or end it sooner), how fast (threads) and how often
-// it saves (checkpoint_every). Every other setting is the run's: its
+// it saves (checkpoint_every, checkpoint_seconds). Every other setting is the run's: its
 // checkpoint holds state shaped by them, and its logs were made under
 // them.
 bool may_change_on_resume(std::string_view name);
