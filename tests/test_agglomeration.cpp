@@ -94,7 +94,9 @@ int plain_auto_k(const MatrixD& g, double tau) {
 }
 
 // Symmetric, zero diagonal. kind 0: continuous noise; 1: small integers
-// (many ties); 2: planted blocks of 4 plus noise; 3: all equal.
+// (many ties); 2: planted blocks of 4 plus noise; 3: all equal; 4: 1 plus
+// a few units in the last place (the ranking's high bits all equal, some
+// exact ties).
 MatrixD weights(int m, int kind, Rng& rng) {
   MatrixD g = MatrixD::Zero(m, m);
   for (int i = 0; i < m; ++i)
@@ -104,6 +106,7 @@ MatrixD weights(int m, int kind, Rng& rng) {
       if (kind == 1) w = static_cast<double>(rng.below(3));
       if (kind == 2) w = (i / 4 == j / 4 ? 1.0 : 0.0) + 0.3 * std::abs(rng.normal());
       if (kind == 3) w = 1.0;
+      if (kind == 4) w = 1.0 + static_cast<double>(rng.below(40)) * 0x1p-52;
       g(i, j) = g(j, i) = w;
     }
   return g;
@@ -112,7 +115,7 @@ MatrixD weights(int m, int kind, Rng& rng) {
 TEST(Agglomeration, SplitIsThePlainAverageLinkage) {
   Rng rng(21);
   for (int m : {1, 2, 3, 5, 8, 13, 31, 64})
-    for (int kind = 0; kind < 4; ++kind) {
+    for (int kind = 0; kind < 5; ++kind) {
       const MatrixD g = weights(m, kind, rng);
       for (int k : {1, 2, (m + 1) / 2, m}) {
         if (k > m) continue;
@@ -125,12 +128,43 @@ TEST(Agglomeration, SplitIsThePlainAverageLinkage) {
 TEST(Agglomeration, LinkageRuleIsThePlainOne) {
   Rng rng(22);
   for (int m : {1, 2, 3, 5, 8, 13, 31, 64})
-    for (int kind = 0; kind < 4; ++kind) {
+    for (int kind = 0; kind < 5; ++kind) {
       const MatrixD g = weights(m, kind, rng);
       for (double tau : {0.0, 1.5, 2.0, 3.0})
         EXPECT_EQ(auto_k(g, tau, AutoKRule::kLinkage), plain_auto_k(g, tau))
             << "m " << m << ", kind " << kind << ", tau " << tau;
     }
+}
+
+// auto_split's one agglomeration gives the plain rule's K and the plain
+// split at that K; the other rules and methods are auto_k then split. One
+// scratch serves every size, large to small and back.
+TEST(Agglomeration, AutoSplitIsThePlainRuleThenThePlainSplit) {
+  Rng rng(24);
+  SplitScratch scratch;
+  for (int m : {64, 1, 2, 3, 5, 8, 13, 31, 64})
+    for (int kind = 0; kind < 5; ++kind) {
+      MatrixD g = weights(m, kind, rng);
+      if (kind == 0 && m > 2) g(1, 2) *= 1.0 + 1e-9;  // not exactly symmetric
+      for (double tau : {0.0, 1.5, 2.0, 3.0}) {
+        const AutoSplit s =
+            auto_split(g, tau, AutoKRule::kLinkage, SplitMethod::kAverageLinkage, scratch);
+        const int k = plain_auto_k(g, tau);
+        EXPECT_EQ(s.k, k) << "m " << m << ", kind " << kind << ", tau " << tau;
+        EXPECT_EQ(s.partition, plain_split(g, k))
+            << "m " << m << ", kind " << kind << ", tau " << tau;
+        const AutoSplit c = auto_split(g, tau, AutoKRule::kComponents, SplitMethod::kGreedy);
+        EXPECT_EQ(c.k, auto_k(g, tau, AutoKRule::kComponents));
+        EXPECT_EQ(c.partition, split(g, c.k, SplitMethod::kGreedy));
+      }
+    }
+  Rng planted(25);
+  const MatrixD g = weights(200, 2, planted);
+  const AutoSplit s = auto_split(g, 2.0, AutoKRule::kLinkage, SplitMethod::kAverageLinkage);
+  EXPECT_EQ(s.k, plain_auto_k(g, 2.0));
+  EXPECT_EQ(s.partition, plain_split(g, s.k));
+  EXPECT_GT(s.k, 1);
+  EXPECT_LT(s.k, 200);
 }
 
 // A size where the cached partners matter: many merges and rows sharing

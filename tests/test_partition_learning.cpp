@@ -281,6 +281,27 @@ TEST(PartitionLearningSplit, ToleratesFloatRoundingAsymmetry) {
   for (SplitMethod method : kAllMethods) EXPECT_TRUE(split(w, 3, method) == truth);
 }
 
+// The tiled symmetric part is Eigen's (w + w^T) / 2 with a zero diagonal,
+// bit for bit, for sizes below, at and across the tile.
+TEST(PartitionLearningSplit, SymmetricPartIsTheMeanOfBothTriangles) {
+  posa::Rng rng(31);
+  for (int m : {1, 2, 31, 32, 33, 70}) {
+    MatrixD w(m, m);
+    for (int j = 0; j < m; ++j)
+      for (int i = 0; i < m; ++i) w(i, j) = std::abs(rng.normal());
+    MatrixD expected = 0.5 * (w + w.transpose());
+    expected.diagonal().setZero();
+    MatrixD out(3, 5);
+    posa::partition::symmetric_part(w, out);
+    EXPECT_EQ(out, expected) << "m " << m;
+  }
+  MatrixD w = MatrixD::Ones(3, 3);
+  expect_error([&] { posa::partition::symmetric_part(w, w); }, {"another matrix"});
+  MatrixD out;
+  expect_error([&] { posa::partition::symmetric_part(MatrixD::Ones(2, 3), out); },
+               {"square", "2x3"});
+}
+
 TEST(PartitionLearningSplit, RejectsBadInput) {
   const MatrixD good = MatrixD::Ones(4, 4);
   expect_error([] { (void)split(MatrixD::Ones(3, 4), 2, SplitMethod::kGreedy); },
@@ -303,6 +324,14 @@ TEST(PartitionLearningSplit, RejectsBadInput) {
   inf(0, 3) = inf(3, 0) = std::numeric_limits<double>::infinity();
   expect_error([&] { (void)split(inf, 2, SplitMethod::kSpectral); }, {"non-finite"});
   expect_error([&] { (void)split(good, 2, static_cast<SplitMethod>(42)); }, {"unknown method"});
+  const auto linkage = [](const MatrixD& w, double tau) {
+    (void)posa::partition::auto_split(w, tau, posa::partition::AutoKRule::kLinkage,
+                                      SplitMethod::kAverageLinkage);
+  };
+  expect_error([&] { linkage(negative, 2.0); }, {"auto_split", "negative", "(3,1)"});
+  expect_error([&] { linkage(asym, 2.0); }, {"auto_split", "not symmetric"});
+  expect_error([&] { linkage(good, -1.0); }, {"auto_split", "tau", "-1"});
+  expect_error([&] { linkage(good, std::nan("")); }, {"auto_split", "tau"});
 }
 
 TEST(PartitionLearningSplit, MethodNamesRoundTrip) {

@@ -6,22 +6,24 @@
 #include <cstdint>
 #include <numeric>
 #include <string>
+#include <tuple>
 #include <utility>
 
 #include "posa/core/error.hpp"
 
 namespace posa::partition::detail {
 
-Agglomeration::Agglomeration(const MatrixD& g)
-    : between_(g),
-      size_(static_cast<size_t>(g.rows()), 1.0),
-      alive_(static_cast<size_t>(g.rows()), true),
-      label_(static_cast<size_t>(g.rows())),
-      members_(static_cast<size_t>(g.rows())),
-      best_(static_cast<size_t>(g.rows())) {
+void Agglomeration::reset(const MatrixD& g) {
   const int m = static_cast<int>(g.rows());
+  const auto n = static_cast<size_t>(m);
+  between_ = g;
+  size_.assign(n, 1.0);
+  alive_.assign(n, true);
+  label_.resize(n);
   std::iota(label_.begin(), label_.end(), 0);
-  for (int a = 0; a < m; ++a) members_[static_cast<size_t>(a)] = {a};
+  members_.resize(n);
+  for (int a = 0; a < m; ++a) members_[static_cast<size_t>(a)].assign(1, a);
+  best_.assign(n, Pair{});
   for (int a = 0; a < m; ++a) refresh(a);
 }
 
@@ -96,19 +98,52 @@ std::uint64_t order_key(double w) {
   return std::bit_cast<std::uint64_t>(w + 0.0);
 }
 
-// Sorts keys ascending, carrying `where` along; stable (equal keys keep
-// their order). Least significant digit first, 16 bits a pass, a pass
-// skipped when all keys share its digit: O(n) where a comparison sort of
-// the m^2 / 2 pairs was O(m^2 log m) (at m = 1000, the sort took 29% of the
-// learner's update).
-void radix_sort(std::vector<std::uint64_t>& keys, std::vector<std::uint32_t>& where) {
-  constexpr int kBits = 16;
+// Sorts [begin, end) of keys ascending by the whole key, carrying `where`
+// along; equal keys keep their order. For the short runs the high bits
+// leave, an insertion sort; else a sort of (key, where) pairs, which keeps
+// that order because `where` ascends within a run.
+void sort_run(std::vector<std::uint64_t>& keys, std::vector<std::uint32_t>& where, size_t begin,
+              size_t end, std::vector<std::pair<std::uint64_t, std::uint32_t>>& scratch) {
+  constexpr size_t kInsertionRun = 16;
+  if (end - begin <= kInsertionRun) {
+    for (size_t i = begin + 1; i < end; ++i) {
+      const std::uint64_t k = keys[i];
+      const std::uint32_t w = where[i];
+      size_t j = i;
+      for (; j > begin && keys[j - 1] > k; --j) {
+        keys[j] = keys[j - 1];
+        where[j] = where[j - 1];
+      }
+      keys[j] = k;
+      where[j] = w;
+    }
+    return;
+  }
+  scratch.clear();
+  for (size_t i = begin; i < end; ++i) scratch.emplace_back(keys[i], where[i]);
+  std::sort(scratch.begin(), scratch.end());
+  for (size_t i = begin; i < end; ++i) std::tie(keys[i], where[i]) = scratch[i - begin];
+}
+
+// Sorts keys ascending, carrying `where` (ascending on entry) along;
+// stable (equal keys keep their order). A least-significant-digit radix
+// sort of the keys' high 32 bits, 11 bits a pass (its 2,048 counters stay
+// in L1), a pass skipped when all keys share its digit; then each run of
+// equal high bits by the whole key. O(n) for weights that spread over
+// their high bits, where a comparison sort of the m^2 / 2 pairs was
+// O(m^2 log m) (at m = 1000, the sort took 29% of the learner's update).
+// keys_out, where_out, start and scratch are scratch.
+void radix_sort(std::vector<std::uint64_t>& keys, std::vector<std::uint32_t>& where,
+                std::vector<std::uint64_t>& keys_out, std::vector<std::uint32_t>& where_out,
+                std::vector<size_t>& start,
+                std::vector<std::pair<std::uint64_t, std::uint32_t>>& scratch) {
+  constexpr int kBits = 11;
   constexpr size_t kBuckets = size_t{1} << kBits;
   const size_t n = keys.size();
-  std::vector<std::uint64_t> keys_out(n);
-  std::vector<std::uint32_t> where_out(n);
-  std::vector<size_t> start(kBuckets);
-  for (int shift = 0; shift < 64; shift += kBits) {
+  keys_out.resize(n);
+  where_out.resize(n);
+  start.resize(kBuckets);
+  for (int shift = 32; shift < 64; shift += kBits) {
     std::fill(start.begin(), start.end(), 0);
     for (std::uint64_t k : keys) ++start[(k >> shift) & (kBuckets - 1)];
     if (n == 0 || start[(keys[0] >> shift) & (kBuckets - 1)] == n) continue;
@@ -122,34 +157,44 @@ void radix_sort(std::vector<std::uint64_t>& keys, std::vector<std::uint32_t>& wh
     keys.swap(keys_out);
     where.swap(where_out);
   }
+  for (size_t begin = 0; begin < n;) {
+    size_t end = begin + 1;
+    while (end < n && keys[end] >> 32 == keys[begin] >> 32) ++end;
+    if (end - begin > 1) sort_run(keys, where, begin, end, scratch);
+    begin = end;
+  }
 }
 
 }  // namespace
 
-CrossWeights::CrossWeights(const MatrixD& g)
-    : m_(static_cast<int>(g.rows())), rank_(static_cast<size_t>(m_) * static_cast<size_t>(m_)) {
-  // A pair's index i m + j is held in 32 bits.
-  POSA_REQUIRE(m_ <= kMaxDims, "partition: at most " + std::to_string(kMaxDims) +
-                                   " action dims can be split, got " + std::to_string(m_));
+void CrossWeights::rank_pairs(const MatrixD& g) {
   const size_t m = static_cast<size_t>(m_);
   const size_t n = m * (m > 0 ? m - 1 : 0) / 2;
   // Pairs in (i, j) order, so that the stable sort leaves equal weights in
   // that order (any order of equal weights gives the same median).
-  std::vector<std::uint64_t> keys;
-  std::vector<std::uint32_t> where;  // the pair's index i m + j
-  keys.reserve(n);
-  where.reserve(n);
+  keys_.clear();
+  where_.clear();  // the pair's index i m + j
   for (size_t i = 0; i < m; ++i)
     for (size_t j = i + 1; j < m; ++j) {
-      keys.push_back(order_key(g(static_cast<Index>(i), static_cast<Index>(j))));
-      where.push_back(static_cast<std::uint32_t>(i * m + j));
+      keys_.push_back(order_key(g(static_cast<Index>(i), static_cast<Index>(j))));
+      where_.push_back(static_cast<std::uint32_t>(i * m + j));
     }
-  radix_sort(keys, where);
+  radix_sort(keys_, where_, keys_out_, where_out_, bucket_start_, run_);
+  rank_.resize(m * m);
   sorted_.resize(n);
   for (size_t r = 0; r < n; ++r) {
-    sorted_[r] = std::bit_cast<double>(keys[r]);
-    rank_[where[r]] = static_cast<int>(r);
+    sorted_[r] = std::bit_cast<double>(keys_[r]);
+    rank_[where_[r]] = static_cast<int>(r);
   }
+}
+
+void CrossWeights::reset(const MatrixD& g) {
+  m_ = static_cast<int>(g.rows());
+  // A pair's index i m + j is held in 32 bits.
+  POSA_REQUIRE(m_ <= kMaxDims, "partition: at most " + std::to_string(kMaxDims) +
+                                   " action dims can be split, got " + std::to_string(m_));
+  rank_pairs(g);
+  const size_t n = sorted_.size();
   // Every rank present.
   present_ = static_cast<int>(n);
   words_.assign((n + 63) / 64, ~std::uint64_t{0});

@@ -13,6 +13,7 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <utility>
 #include <vector>
 
 #include "posa/core/types.hpp"
@@ -21,8 +22,12 @@ namespace posa::partition::detail {
 
 class Agglomeration {
  public:
+  Agglomeration() = default;
   // g: m x m, symmetric, non-negative off the diagonal (split's checks).
-  explicit Agglomeration(const MatrixD& g);
+  explicit Agglomeration(const MatrixD& g) { reset(g); }
+  // Starts again from g (every dim its own group) in the memory of the
+  // last start.
+  void reset(const MatrixD& g);
 
   struct Pair {
     int a = -1, b = -1;  // a < b; a = -1 when one group is left
@@ -57,7 +62,10 @@ class Agglomeration {
 // O(m): O(m^2) for all m - 1 merges.
 class CrossWeights {
  public:
-  explicit CrossWeights(const MatrixD& g);
+  CrossWeights() = default;
+  explicit CrossWeights(const MatrixD& g) { reset(g); }
+  // Every pair of g present again, ranked, in the memory of the last reset.
+  void reset(const MatrixD& g);
   // The pairs between a member of one group and a member of the other
   // leave the set (the two groups are about to merge).
   void remove_between(const std::vector<int>& a, const std::vector<int>& b);
@@ -69,13 +77,30 @@ class CrossWeights {
   [[nodiscard]] int rank_of(int i, int j) const;
   [[nodiscard]] int kth_present(int k) const;  // rank of the k-th (from 0) present pair
 
-  int m_;
+  void rank_pairs(const MatrixD& g);  // sorted_ and rank_
+
+  int m_ = 0;
   std::vector<double> sorted_;        // every pair's weight, ascending
   std::vector<int> rank_;             // m x m: pair (min, max)'s index in sorted_
   std::vector<std::uint64_t> words_;  // bit r: rank r is present
   size_t words_per_group_ = 1;        // words counted by one entry of group_count_
   std::vector<int> group_count_;      // present ranks per group of words
   int present_ = 0;
+  // rank_pairs' scratch: the pairs' keys and indices, and the sort's copies.
+  std::vector<std::uint64_t> keys_, keys_out_;
+  std::vector<std::uint32_t> where_, where_out_;
+  std::vector<size_t> bucket_start_;
+  std::vector<std::pair<std::uint64_t, std::uint32_t>> run_;
+};
+
+// What split(kAverageLinkage) and auto_split(kLinkage, kAverageLinkage)
+// keep between calls: at m = 1000 about 40 MB, which fresh costs a page
+// fault per 4 KB.
+struct LinkageScratch {
+  Agglomeration agglomeration;
+  CrossWeights cross;
+  std::vector<std::pair<int, int>> merges;  // (a, b) of every merge, in order
+  MatrixD graph;                            // the symmetric part, when w is not its own
 };
 
 }  // namespace posa::partition::detail

@@ -75,16 +75,18 @@ const Partition& PartitionLearner::update(const MatrixD& h) {
                    std::to_string(h.cols()) + ", expected " + std::to_string(num_dims_) + "x" +
                    std::to_string(num_dims_));
   check_weights(h, "partition learner: the Hessian statistic");
-  MatrixD sym = 0.5 * (h + h.transpose());
-  sym.diagonal().setZero();
+  // Into memory kept from the last update: at m = 1000 a fresh 8 MB
+  // matrix is a page fault per 4 KB.
+  symmetric_part(h, symmetric_);
   const double alpha = config_.smoothing;
-  smoothed_ = alpha * smoothed_ + (1.0 - alpha) * sym;
+  smoothed_ = alpha * smoothed_ + (1.0 - alpha) * symmetric_;
   ++updates_;
   if (updates_ <= config_.warmup) return current_;
 
-  const int k =
-      config_.subspaces > 0 ? config_.subspaces : auto_k(smoothed_, config_.tau, config_.auto_rule);
-  candidate_ = split(smoothed_, k, config_.method);
+  candidate_ = config_.subspaces > 0
+                   ? split(smoothed_, config_.subspaces, config_.method)
+                   : auto_split(smoothed_, config_.tau, config_.auto_rule, config_.method, scratch_)
+                         .partition;
   if (updates_ == config_.warmup + 1 || candidate_ == current_) {
     // The warm-up's K = 1 is no learned choice to defend: the first split
     // is taken at once.

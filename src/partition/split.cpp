@@ -37,11 +37,25 @@ constexpr double kSpectralRegularization = 1e-3;
 constexpr double kComponentsTau = 2.0;
 constexpr double kLinkageTau = 2.0;
 
+// Calls f(i, j) for every pair i > j of an m x m matrix a tile of
+// kTile x kTile at a time: within a tile the mirror entries (j, i), a
+// cache line each when read down a column, stay in L1.
+constexpr Index kTile = 32;
+template <class F>
+void for_each_lower_pair(Index m, F&& f) {
+  for (Index jb = 0; jb < m; jb += kTile)
+    for (Index ib = jb; ib < m; ib += kTile) {
+      const Index j_end = std::min(jb + kTile, m), i_end = std::min(ib + kTile, m);
+      for (Index j = jb; j < j_end; ++j)
+        for (Index i = std::max(ib, j + 1); i < i_end; ++i) f(i, j);
+    }
+}
+
 // The symmetric graph the methods work on: mean of both triangles, zero
 // diagonal.
 MatrixD symmetric_graph(const MatrixD& w) {
-  MatrixD g = 0.5 * (w + w.transpose());
-  g.diagonal().setZero();
+  MatrixD g;
+  symmetric_part(w, g);
   return g;
 }
 
@@ -370,12 +384,17 @@ int auto_k_components(const MatrixD& g, double tau) {
   return std::clamp(components, 1, m);
 }
 
-int auto_k_linkage(const MatrixD& g, double tau) {
+// The rule's K; s.merges the merges it judged, in order: the first m - K
+// of them leave the groups of split(g, K, kAverageLinkage).
+int linkage_merges(const MatrixD& g, double tau, detail::LinkageScratch& s) {
   const int m = static_cast<int>(g.rows());
   // The merges are replayed in agglomerate()'s order, so that the groups
   // left after the accepted ones are split(g, K, kAverageLinkage).
-  detail::Agglomeration agg(g);
-  detail::CrossWeights cross(g);
+  detail::Agglomeration& agg = s.agglomeration;
+  detail::CrossWeights& cross = s.cross;
+  agg.reset(g);
+  cross.reset(g);
+  s.merges.clear();
   int k = m;
   for (int groups = m; groups > 1; --groups) {
     const detail::Agglomeration::Pair best = agg.closest();
@@ -391,10 +410,26 @@ int auto_k_linkage(const MatrixD& g, double tau) {
     const double last_floor = groups == 2 ? cross.median() : 0.0;
     cross.remove_between(agg.members(best.a), agg.members(best.b));
     agg.merge(best);
+    s.merges.emplace_back(best.a, best.b);
     const double noise = groups == 2 ? last_floor : cross.median();
     if (best.mean > tau * noise) k = groups - 1;
   }
   return k;
+}
+
+int auto_k_linkage(const MatrixD& g, double tau) {
+  detail::LinkageScratch s;
+  return linkage_merges(g, tau, s);
+}
+
+// The groups after the first `count` merges. A group is named by its
+// smallest dim, which is the row a merge keeps (b into a, a < b), so the
+// union-find's roots are agglomerate()'s labels.
+Partition after_merges(int m, const std::vector<std::pair<int, int>>& merges, int count) {
+  UnionFind uf(m);
+  for (int i = 0; i < count; ++i)
+    uf.unite(merges[static_cast<size_t>(i)].first, merges[static_cast<size_t>(i)].second);
+  return Partition::from_labels(uf.labels());
 }
 
 }  // namespace
@@ -413,13 +448,40 @@ const char* split_method_choices() {
   return choices.c_str();
 }
 
-void check_weights(const MatrixD& w, const std::string& what) {
+void symmetric_part(const MatrixD& w, MatrixD& out) {
+  POSA_REQUIRE(w.rows() == w.cols(), "symmetric_part: the matrix must be square, got " +
+                                         std::to_string(w.rows()) + "x" + std::to_string(w.cols()));
+  POSA_REQUIRE(&w != &out, "symmetric_part: the output must be another matrix");
+  const Index m = w.rows();
+  out.resize(m, m);
+  out.diagonal().setZero();
+  for_each_lower_pair(m,
+                      [&](Index i, Index j) { out(i, j) = out(j, i) = 0.5 * (w(i, j) + w(j, i)); });
+}
+
+namespace {
+
+// check_weights' checks; true when w is moreover exactly symmetric with a
+// zero diagonal, so that it is its own symmetric_part.
+bool check_weights_exact(const MatrixD& w, const std::string& what) {
   POSA_REQUIRE(w.rows() == w.cols(), what + " must be square, got " + std::to_string(w.rows()) +
                                          "x" + std::to_string(w.cols()));
   POSA_REQUIRE(w.rows() >= 1, what + " is empty (at least one dimension is needed)");
   const Index m = w.rows();
+  // Each column's entries above and below the diagonal in vector code: all
+  // finite and non-negative (a NaN fails >= 0), and the largest of them.
   double scale = 0.0;
-  for (Index j = 0; j < m; ++j)
+  bool valid = true;
+  const auto take = [&](const auto& part) {
+    valid = valid && part.allFinite() && (part.array() >= 0.0).all();
+    if (valid && part.size() > 0) scale = std::max(scale, part.maxCoeff());
+  };
+  for (Index j = 0; j < m && valid; ++j) {
+    take(w.col(j).head(j));
+    take(w.col(j).tail(m - 1 - j));
+  }
+  // Else the entry to name, in column order.
+  for (Index j = 0; j < m && !valid; ++j)
     for (Index i = 0; i < m; ++i) {
       if (i == j) continue;
       const double x = w(i, j);
@@ -427,14 +489,23 @@ void check_weights(const MatrixD& w, const std::string& what) {
                                          "," + std::to_string(j) + ")");
       POSA_REQUIRE(x >= 0.0, what + " has a negative entry " + number_text(x) + " at (" +
                                  std::to_string(i) + "," + std::to_string(j) + ")");
-      scale = std::max(scale, x);
     }
-  for (Index j = 0; j < m; ++j)
-    for (Index i = j + 1; i < m; ++i)
-      POSA_REQUIRE(std::abs(w(i, j) - w(j, i)) <= kSymmetryTolerance * scale,
-                   what + " is not symmetric: (" + std::to_string(i) + "," + std::to_string(j) +
-                       ") = " + number_text(w(i, j)) + " but (" + std::to_string(j) + "," +
-                       std::to_string(i) + ") = " + number_text(w(j, i)));
+  bool exact = true;
+  for (Index i = 0; i < m; ++i) exact = exact && w(i, i) == 0.0;
+  for_each_lower_pair(m, [&](Index i, Index j) {
+    POSA_REQUIRE(std::abs(w(i, j) - w(j, i)) <= kSymmetryTolerance * scale,
+                 what + " is not symmetric: (" + std::to_string(i) + "," + std::to_string(j) +
+                     ") = " + number_text(w(i, j)) + " but (" + std::to_string(j) + "," +
+                     std::to_string(i) + ") = " + number_text(w(j, i)));
+    exact = exact && w(i, j) == w(j, i);
+  });
+  return exact;
+}
+
+}  // namespace
+
+void check_weights(const MatrixD& w, const std::string& what) {
+  (void)check_weights_exact(w, what);
 }
 
 Partition split(const MatrixD& w, int k, SplitMethod method) {
@@ -489,6 +560,40 @@ int auto_k(const MatrixD& w, double tau, AutoKRule rule) {
   if (rule == AutoKRule::kComponents) return auto_k_components(g, tau);
   if (rule == AutoKRule::kLinkage) return auto_k_linkage(g, tau);
   throw Error("auto_k: unknown rule " + std::to_string(static_cast<int>(rule)));
+}
+
+SplitScratch::SplitScratch() : linkage_(std::make_unique<detail::LinkageScratch>()) {}
+SplitScratch::~SplitScratch() = default;
+SplitScratch::SplitScratch(const SplitScratch&) : SplitScratch() {}
+SplitScratch& SplitScratch::operator=(const SplitScratch&) {
+  return *this;
+}
+SplitScratch::SplitScratch(SplitScratch&&) noexcept = default;
+SplitScratch& SplitScratch::operator=(SplitScratch&&) noexcept = default;
+
+AutoSplit auto_split(const MatrixD& w, double tau, AutoKRule rule, SplitMethod method) {
+  SplitScratch scratch;
+  return auto_split(w, tau, rule, method, scratch);
+}
+
+AutoSplit auto_split(const MatrixD& w, double tau, AutoKRule rule, SplitMethod method,
+                     SplitScratch& scratch) {
+  if (rule != AutoKRule::kLinkage || method != SplitMethod::kAverageLinkage) {
+    const int k = auto_k(w, tau, rule);
+    return {k, split(w, k, method)};
+  }
+  const bool exact = check_weights_exact(w, "auto_split: the weight matrix");
+  POSA_REQUIRE(std::isfinite(tau) && tau >= 0.0,
+               "auto_split: tau must be a finite number >= 0, got " + number_text(tau));
+  const int m = static_cast<int>(w.rows());
+  if (m == 1) return {1, Partition::single_block(1)};
+  if (!scratch.linkage_) scratch.linkage_ = std::make_unique<detail::LinkageScratch>();
+  detail::LinkageScratch& s = *scratch.linkage_;
+  // The learner's smoothed statistic is exactly symmetric: no copy.
+  if (!exact) symmetric_part(w, s.graph);
+  const int k = linkage_merges(exact ? w : s.graph, tau, s);
+  // split() takes K = 1 and K = m without merging; the merges give the same.
+  return {k, after_merges(m, s.merges, m - k)};
 }
 
 double adjusted_rand_index(const Partition& a, const Partition& b) {

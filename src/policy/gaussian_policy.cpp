@@ -174,8 +174,13 @@ void GaussianPolicyT<T>::update_layout() {
 }
 
 template <class T>
+Index GaussianPolicyT<T>::block_size(int k) const {
+  return block_start_[static_cast<size_t>(k) + 1] - block_start_[static_cast<size_t>(k)];
+}
+
+template <class T>
 Index GaussianPolicyT<T>::free_index(int k, Index i, Index j) const {
-  const auto n = static_cast<Index>(partition_.block(k).size());
+  const Index n = block_size(k);
   // Column j of the strict lower triangle holds n - 1 - j entries.
   return free_start_[static_cast<size_t>(k)] + j * n - j * (j + 1) / 2 + (i - j - 1);
 }
@@ -297,19 +302,16 @@ template <class T>
 void GaussianPolicyT<T>::solve_rows(const Vec& packed, Mat& rows, bool transpose,
                                     Vec& inv_diag) const {
   const int num_blocks = partition_.num_blocks();
-  const auto size = [&](int k) {
-    return block_start_[static_cast<size_t>(k) + 1] - block_start_[static_cast<size_t>(k)];
-  };
   inv_diag.resize(act_dim());
   for (int k = 0; k < num_blocks; ++k) {
-    const Index n = size(k), start = block_start_[static_cast<size_t>(k)];
+    const Index n = block_size(k), start = block_start_[static_cast<size_t>(k)];
     const T* l = packed.data() + packed_start_[static_cast<size_t>(k)];
     for (Index i = 0; i < n; ++i) inv_diag[start + i] = T(1) / l[i * n + i];
   }
   for (Index b = 0; b < rows.cols(); ++b) {
     T* x = rows.col(b).data();
     for (int k = 0; k < num_blocks; ++k) {
-      const Index n = size(k);
+      const Index n = block_size(k);
       if (n > kSmallBlock) continue;
       const T* l = packed.data() + packed_start_[static_cast<size_t>(k)];
       const Index start = block_start_[static_cast<size_t>(k)];
@@ -321,7 +323,7 @@ void GaussianPolicyT<T>::solve_rows(const Vec& packed, Mat& rows, bool transpose
     }
   }
   for (int k = 0; k < num_blocks; ++k) {
-    const Index n = size(k);
+    const Index n = block_size(k);
     if (n <= kSmallBlock) continue;
     const Eigen::Map<const Mat> lk(packed.data() + packed_start_[static_cast<size_t>(k)], n, n);
     auto block = rows.middleRows(block_start_[static_cast<size_t>(k)], n);
@@ -459,18 +461,15 @@ void GaussianPolicyT<T>::add_factor_times(const Eigen::Ref<const Mat>& xi, Mat& 
   gather_rows(xi, ws.rows);
   ws.rows_out.resize(ws.rows.rows(), ws.rows.cols());
   const int num_blocks = partition_.num_blocks();
-  const auto size = [&](int k) {
-    return block_start_[static_cast<size_t>(k) + 1] - block_start_[static_cast<size_t>(k)];
-  };
   for (Index b = 0; b < ws.rows.cols(); ++b)
     for (int k = 0; k < num_blocks; ++k) {
-      const Index n = size(k), start = block_start_[static_cast<size_t>(k)];
+      const Index n = block_size(k), start = block_start_[static_cast<size_t>(k)];
       if (n > kSmallBlock) continue;
       small_lower_times(ws.packed.data() + packed_start_[static_cast<size_t>(k)], n,
                         &ws.rows(start, b), &ws.rows_out(start, b));
     }
   for (int k = 0; k < num_blocks; ++k) {
-    const Index n = size(k), start = block_start_[static_cast<size_t>(k)];
+    const Index n = block_size(k), start = block_start_[static_cast<size_t>(k)];
     if (n <= kSmallBlock) continue;
     const Eigen::Map<const Mat> lk(ws.packed.data() + packed_start_[static_cast<size_t>(k)], n, n);
     ws.rows_out.middleRows(start, n).noalias() =
@@ -560,9 +559,9 @@ void GaussianPolicyT<T>::backward(const Eigen::Ref<const Mat>& obs, Workspace& w
     for (Index b = 0; b < batch; ++b)
       for (Index i = 0; i < m; ++i)
         ws.weighted(i, b) = g(partition_.block_of(static_cast<int>(i)), b) * ws.z(i, b);
-    ws.block_constant = g.rowwise().sum();
+    ws.block_upstream = g.rowwise().sum();
     for (Index i = 0; i < m; ++i)
-      grad_log_l[i] -= ws.block_constant[partition_.block_of(static_cast<int>(i))];
+      grad_log_l[i] -= ws.block_upstream[partition_.block_of(static_cast<int>(i))];
     if (diag) {
       ws.weighted.array().colwise() /= ws.packed.array();
       ws.grad_mean += ws.weighted;

@@ -89,6 +89,8 @@ class PartitionLearner {
   int num_dims_;
   LearnerConfig config_;
   MatrixD smoothed_;
+  MatrixD symmetric_;     // scratch, m x m: (h + h^T) / 2 of the last update
+  SplitScratch scratch_;  // auto_split's memory
   int updates_ = 0;
   Partition current_;
   Partition candidate_;

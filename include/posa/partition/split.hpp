@@ -8,6 +8,7 @@
 // partition on every run (ties are broken by dim index, and the spectral
 // method's k-means draws from a fixed internal seed).
 
+#include <memory>
 #include <string>
 
 #include "posa/core/enum_names.hpp"
@@ -79,6 +80,37 @@ double default_tau(AutoKRule rule);
 // both rules join exactly along the positive-weight edges (components) or
 // positive-mean group pairs (linkage).
 int auto_k(const MatrixD& w, double tau, AutoKRule rule);
+
+// auto_k(w, tau, rule) and split(w, that K, method) in one call. For the
+// linkage rule with the average-linkage split the two are one
+// agglomeration: the rule's merges are kept and the first m - K of them
+// replayed, where the two calls would run it twice.
+struct AutoSplit {
+  int k;
+  Partition partition;
+};
+namespace detail {
+struct LinkageScratch;
+}
+// The memory auto_split works in, kept from one call to the next: at
+// m = 1000 tens of MB, which fresh memory pays for with a page fault per
+// 4 KB. A copy starts empty.
+class SplitScratch {
+ public:
+  SplitScratch();
+  ~SplitScratch();
+  SplitScratch(const SplitScratch&);
+  SplitScratch& operator=(const SplitScratch&);
+  SplitScratch(SplitScratch&&) noexcept;
+  SplitScratch& operator=(SplitScratch&&) noexcept;
+
+ private:
+  friend AutoSplit auto_split(const MatrixD&, double, AutoKRule, SplitMethod, SplitScratch&);
+  std::unique_ptr<detail::LinkageScratch> linkage_;
+};
+AutoSplit auto_split(const MatrixD& w, double tau, AutoKRule rule, SplitMethod method,
+                     SplitScratch& scratch);
+AutoSplit auto_split(const MatrixD& w, double tau, AutoKRule rule, SplitMethod method);
 // The components rule, kept for callers that predate the choice.
 int auto_k(const MatrixD& w, double tau);
 
@@ -92,6 +124,10 @@ double adjusted_rand_index(const Partition& a, const Partition& b);
 // weight (0 when w has no weight): the share of interaction a partition
 // ignores.
 double cut_fraction(const MatrixD& w, const Partition& p);
+
+// out = (w + w^T) / 2 with a zero diagonal: the symmetric graph every
+// method here works on. w square; out (resized) another matrix.
+void symmetric_part(const MatrixD& w, MatrixD& out);
 
 // The checks split() and auto_k() apply to w, for callers that validate
 // up front; `what` names the matrix in the message.

@@ -101,7 +101,8 @@ class GaussianPolicyT {
     Mat block_grad;      // scratch: one large block's dJ/dL_k
     Mat u_t, v_t;        // scratch, batch x act_dim: the two factors of dJ/dL, transposed
     Vec inv_diag;        // scratch, act_dim: 1 / L_ii in block order
-    Vec block_constant;  // scratch, K: each block's log-density constant, or upstream sum
+    Vec block_constant;  // scratch, K: each block's log-density constant
+    Vec block_upstream;  // scratch, K: each block's upstream gradient summed over the batch
   };
 
   // What backward() propagates: J = sum_{k,b} log_prob[k,b] * lp_k(a_b|s_b)
@@ -218,6 +219,8 @@ class GaussianPolicyT {
   template <class F>
   void for_each_cov_param(F&& f) const;
   void pack_factor(Vec& packed) const;
+  // |B_k|, from the block order.
+  [[nodiscard]] Index block_size(int k) const;
   // Rows of x (act_dim x batch) in block order into `rows`, and back.
   void gather_rows(const Eigen::Ref<const Mat>& x, Mat& rows) const;
   void scatter_rows(const Mat& rows, Eigen::Ref<Mat> x) const;
