@@ -93,9 +93,10 @@ class CrossWeights {
   std::vector<std::pair<std::uint64_t, std::uint32_t>> run_;
 };
 
-// What split(kAverageLinkage) and auto_split(kLinkage, kAverageLinkage)
-// keep between calls: at m = 1000 about 40 MB, which fresh costs a page
-// fault per 4 KB.
+// What auto_split(kLinkage, kAverageLinkage) keeps between calls (through
+// a SplitScratch): at m = 1000 its arrays hold about 28 MB (8 MB of
+// weights between groups, 20 MB for the ranking), which fresh memory pays
+// for with a page fault per 4 KB.
 struct LinkageScratch {
   Agglomeration agglomeration;
   CrossWeights cross;
