@@ -21,6 +21,7 @@ inline const std::map<std::string, std::pair<std::string, std::string>>& two_val
       {"threads", {"1", "2"}},
       {"checkpoint_every", {"1", "5"}},
       {"checkpoint_seconds", {"60", "0"}},
+      {"value_lr", {"0.001", "1e-05"}},
       {"snapshot_every", {"0", "100000"}},
       {"tensorboard", {"false", "true"}},
       {"eval_every", {"0", "5"}},

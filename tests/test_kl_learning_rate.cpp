@@ -147,5 +147,40 @@ TEST(KlLearningRate, SettingsErrorsNameTheSettings) {
   EXPECT_FALSE(spec.kl_target.has_value());
 }
 
+// value_lr: the value network's own rate, annealed with the policy's and
+// never adapted; unset, the policy's rate of the iteration.
+TEST(ValueLearningRate, IsItsOwnAnnealedRateOrThePolicys) {
+  RunSpec c = testing::small_spec("Quadratic-m6-k2", "ppo", 4);
+  Trainer t(c);
+  (void)t.iterate();  // a quarter of the run done
+  const TrainState& state = t.state();
+  EXPECT_EQ(iteration_value_learning_rate(c, state, 1.5e-4), 1.5e-4);
+  c.value_lr = 1e-3;
+  EXPECT_DOUBLE_EQ(iteration_value_learning_rate(c, state, 1.5e-4), 0.75e-3);
+  c.anneal_lr = false;
+  c.kl_target = 0.01;  // adapts the policy's rate only
+  EXPECT_EQ(iteration_value_learning_rate(c, state, 2e-5), 1e-3);
+}
+
+// A run whose value_lr is its learning_rate is the run without it; another
+// value_lr trains another value network.
+TEST(ValueLearningRate, MovesTheValueNetworkAtItsOwnRate) {
+  RunSpec c = testing::small_spec("Quadratic-m6-k2", "ppo", 2);
+  Trainer plain(c);
+  run_to_end(plain);
+  c.value_lr = c.learning_rate;
+  Trainer same(c);
+  run_to_end(same);
+  EXPECT_TRUE(same.state().value.params == plain.state().value.params);
+  EXPECT_TRUE(same.policy().params() == plain.policy().params());
+  c.value_lr = 10 * c.learning_rate;
+  Trainer faster(c);
+  run_to_end(faster);
+  const double moved_plain = (plain.state().value.params - Trainer(c).state().value.params).norm();
+  const double moved_faster =
+      (faster.state().value.params - Trainer(c).state().value.params).norm();
+  EXPECT_GT(moved_faster, 3 * moved_plain);
+}
+
 }  // namespace
 }  // namespace posa::algo

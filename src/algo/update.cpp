@@ -29,7 +29,7 @@ struct Epoch {
   UpdateWorkspace& ws;
   dist::Communicator& comm;
   bool stein;
-  double lr;
+  double lr, value_lr;  // the policy's and the value network's rates
 };
 
 // Rollout column of the minibatch's j-th sample.
@@ -285,7 +285,7 @@ void step(const Epoch& e, int part, double norm, const PartGradient& g, UpdateTo
     ++t.count;
     t.seconds += g.seconds + seconds_since(start);
   } else {
-    e.state.value_adam.step(e.state.value.params, grad, e.lr);
+    e.state.value_adam.step(e.state.value.params, grad, e.value_lr);
     ValueTotals& t = totals.value;
     t.loss += g.value_loss / static_cast<double>(e.spec.minibatch_size());
     t.seconds += g.seconds + seconds_since(start);
@@ -383,11 +383,24 @@ void distributed_epoch(const Epoch& e, ThreadPool& pool, UpdateTotals& totals) {
 
 }  // namespace
 
+namespace {
+
+// The share of a rate left in the state's next iteration (anneal_lr).
+double anneal_fraction(const RunSpec& spec, const TrainState& state) {
+  return spec.anneal_lr ? 1.0 - static_cast<double>(state.iteration) / spec.num_iterations() : 1.0;
+}
+
+}  // namespace
+
 double iteration_learning_rate(const RunSpec& spec, const TrainState& state) {
   if (spec.kl_target) return state.learning_rate;
-  const double frac =
-      spec.anneal_lr ? 1.0 - static_cast<double>(state.iteration) / spec.num_iterations() : 1.0;
-  return spec.learning_rate * frac;
+  return spec.learning_rate * anneal_fraction(spec, state);
+}
+
+double iteration_value_learning_rate(const RunSpec& spec, const TrainState& state,
+                                     double policy_lr) {
+  if (!spec.value_lr) return policy_lr;
+  return *spec.value_lr * anneal_fraction(spec, state);
 }
 
 double kl_adapted_learning_rate(double lr, double kl, double target, double lr_min, double lr_max) {
@@ -452,8 +465,10 @@ void update_policy_value(const RunSpec& spec, const estimator::EstimatorSpec& es
   if (ws.policy[0].grad.size() != state.policy.num_params())
     ws = make_update_workspace(spec, state, workers.comm.size());
   fit_blocks(ws, state);
-  const Epoch e{
-      spec, state, buffer, ws, workers.comm, estimator.baseline == estimator::Baseline::kStein, lr};
+  const Epoch e{spec,         state,
+                buffer,       ws,
+                workers.comm, estimator.baseline == estimator::Baseline::kStein,
+                lr,           iteration_value_learning_rate(spec, state, lr)};
   ThreadPool& pool = workers.envs.pool();
   UpdateTotals totals;
   for (Index i = 0; i < spec.batch_size(); ++i) ws.perm[static_cast<size_t>(i)] = i;

@@ -71,6 +71,9 @@ using Strings = std::vector<std::string>;
   X(epochs, int, 10, "", at_least(1), "update epochs per iteration")                               \
   X(minibatches, int, 32, "", at_least(1), "minibatches per epoch")                                \
   X(learning_rate, double, 3e-4, "", positive(), "Adam learning rate of the policy and value")     \
+  X(value_lr, std::optional<double>, std::nullopt, "", positive(),                                 \
+    "Adam learning rate of the value network alone, annealed with anneal_lr and never adapted "    \
+    "by kl_target (unset: learning_rate, as the policy's is each iteration)")                      \
   X(anneal_lr, bool, true, "", any(), "anneal the learning rate linearly to 0")                    \
   X(kl_target, std::optional<double>, std::nullopt, "", positive(),                                \
     "adapt the learning rate to this approximate KL of an iteration's update: the next "          \

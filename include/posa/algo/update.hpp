@@ -78,6 +78,10 @@ UpdateWorkspace make_update_workspace(const RunSpec& spec, const TrainState& sta
 // iteration: learning_rate, annealed linearly to 0 (anneal_lr), or the
 // adapted rate of the state (kl_target).
 double iteration_learning_rate(const RunSpec& spec, const TrainState& state);
+// The value network's rate in that iteration: value_lr, annealed like the
+// policy's (anneal_lr) but not KL-adapted, else the policy's `policy_lr`.
+double iteration_value_learning_rate(const RunSpec& spec, const TrainState& state,
+                                     double policy_lr);
 
 // The KL-targeted rule (kl_target; rl_games' adaptive schedule, the
 // constants of Schulman et al. 2017's adaptive KL penalty): `lr` divided
