@@ -23,6 +23,8 @@ void Agglomeration::reset(const MatrixD& g) {
   std::iota(label_.begin(), label_.end(), 0);
   members_.resize(n);
   for (int a = 0; a < m; ++a) members_[static_cast<size_t>(a)].assign(1, a);
+  live_.resize(n);
+  std::iota(live_.begin(), live_.end(), 0);
   best_.assign(n, Pair{});
   for (int a = 0; a < m; ++a) refresh(a);
 }
@@ -56,9 +58,16 @@ Agglomeration::Pair Agglomeration::closest() const {
 
 void Agglomeration::merge(const Pair& p) {
   const int a = p.a, b = p.b;
-  between_.row(a) += between_.row(b);
-  between_.col(a) += between_.col(b);
+  // Only the live groups' weights are read again. Row a is m doubles apart
+  // in memory; the columns are contiguous.
+  double* col_a = between_.col(a).data();
+  const double* col_b = between_.col(b).data();
+  for (int c : live_) {
+    col_a[c] += col_b[c];
+    between_(a, c) = col_a[c];
+  }
   between_(a, a) = 0.0;
+  live_.erase(std::lower_bound(live_.begin(), live_.end(), b));
   size_[static_cast<size_t>(a)] += size_[static_cast<size_t>(b)];
   alive_[static_cast<size_t>(b)] = false;
   auto& into = members_[static_cast<size_t>(a)];
@@ -98,70 +107,51 @@ std::uint64_t order_key(double w) {
   return std::bit_cast<std::uint64_t>(w + 0.0);
 }
 
-// Sorts [begin, end) of keys ascending by the whole key, carrying `where`
-// along; equal keys keep their order. For the short runs the high bits
-// leave, an insertion sort; else a sort of (key, where) pairs, which keeps
-// that order because `where` ascends within a run.
-void sort_run(std::vector<std::uint64_t>& keys, std::vector<std::uint32_t>& where, size_t begin,
-              size_t end, std::vector<std::pair<std::uint64_t, std::uint32_t>>& scratch) {
-  constexpr size_t kInsertionRun = 16;
-  if (end - begin <= kInsertionRun) {
-    for (size_t i = begin + 1; i < end; ++i) {
-      const std::uint64_t k = keys[i];
-      const std::uint32_t w = where[i];
-      size_t j = i;
-      for (; j > begin && keys[j - 1] > k; --j) {
-        keys[j] = keys[j - 1];
-        where[j] = where[j - 1];
-      }
-      keys[j] = k;
-      where[j] = w;
-    }
-    return;
-  }
-  scratch.clear();
-  for (size_t i = begin; i < end; ++i) scratch.emplace_back(keys[i], where[i]);
-  std::sort(scratch.begin(), scratch.end());
-  for (size_t i = begin; i < end; ++i) std::tie(keys[i], where[i]) = scratch[i - begin];
+// A pair's entry in the upper triangle, column by column: pair (i < j)
+// is entry j (j - 1) / 2 + i. At most kMaxDims (kMaxDims - 1) / 2 < 2^31.
+size_t pair_index(size_t i, size_t j) {
+  return j * (j - 1) / 2 + i;
 }
 
-// Sorts keys ascending, carrying `where` (ascending on entry) along;
-// stable (equal keys keep their order). A least-significant-digit radix
-// sort of the keys' high 32 bits, 11 bits a pass (its 2,048 counters stay
-// in L1), a pass skipped when all keys share its digit; then each run of
-// equal high bits by the whole key. O(n) for weights that spread over
-// their high bits, where a comparison sort of the m^2 / 2 pairs was
-// O(m^2 log m) (at m = 1000, the sort took 29% of the learner's update).
-// keys_out, where_out, start and scratch are scratch.
-void radix_sort(std::vector<std::uint64_t>& keys, std::vector<std::uint32_t>& where,
-                std::vector<std::uint64_t>& keys_out, std::vector<std::uint32_t>& where_out,
-                std::vector<size_t>& start,
-                std::vector<std::pair<std::uint64_t, std::uint32_t>>& scratch) {
+constexpr std::uint64_t kLow = 0xffffffffULL;
+
+// Sorts the packed entries [begin, end), whose high halves are equal, by
+// the low halves of their keys, then by pair.
+void sort_run(std::vector<std::uint64_t>& packed, const std::vector<std::uint32_t>& low,
+              size_t begin, size_t end, std::vector<std::pair<std::uint32_t, std::uint32_t>>& run) {
+  const std::uint64_t high = packed[begin] & ~kLow;
+  run.clear();
+  for (size_t i = begin; i < end; ++i) {
+    const auto p = static_cast<std::uint32_t>(packed[i] & kLow);
+    run.emplace_back(low[p], p);
+  }
+  std::sort(run.begin(), run.end());
+  for (size_t i = begin; i < end; ++i) packed[i] = high | run[i - begin].second;
+}
+
+// Sorts the packed entries (a key's high half over its pair's entry) by
+// their high halves, stably: a least-significant-digit radix sort, 11
+// bits a pass (its 2,048 counters stay in L1), a pass skipped when all
+// entries share its digit. O(n), where a comparison sort of the m^2 / 2
+// pairs was O(m^2 log m) (at m = 1000 it took 29% of the learner's
+// update). Eight bytes an entry: the key's low half waits in its own
+// array, read again only for runs of equal high halves, so each pass moves
+// two thirds of what a (key, pair) sort moved. out and start are scratch.
+void radix_sort_high(std::vector<std::uint64_t>& packed, std::vector<std::uint64_t>& out,
+                     std::vector<size_t>& start) {
   constexpr int kBits = 11;
   constexpr size_t kBuckets = size_t{1} << kBits;
-  const size_t n = keys.size();
-  keys_out.resize(n);
-  where_out.resize(n);
+  const size_t n = packed.size();
+  out.resize(n);
   start.resize(kBuckets);
   for (int shift = 32; shift < 64; shift += kBits) {
     std::fill(start.begin(), start.end(), 0);
-    for (std::uint64_t k : keys) ++start[(k >> shift) & (kBuckets - 1)];
-    if (n == 0 || start[(keys[0] >> shift) & (kBuckets - 1)] == n) continue;
+    for (std::uint64_t k : packed) ++start[(k >> shift) & (kBuckets - 1)];
+    if (n == 0 || start[(packed[0] >> shift) & (kBuckets - 1)] == n) continue;
     size_t offset = 0;
     for (size_t& s : start) offset += std::exchange(s, offset);
-    for (size_t i = 0; i < n; ++i) {
-      const size_t to = start[(keys[i] >> shift) & (kBuckets - 1)]++;
-      keys_out[to] = keys[i];
-      where_out[to] = where[i];
-    }
-    keys.swap(keys_out);
-    where.swap(where_out);
-  }
-  for (size_t begin = 0; begin < n;) {
-    size_t end = begin + 1;
-    while (end < n && keys[end] >> 32 == keys[begin] >> 32) ++end;
-    if (end - begin > 1) sort_run(keys, where, begin, end, scratch);
-    begin = end;
+    for (size_t i = 0; i < n; ++i) out[start[(packed[i] >> shift) & (kBuckets - 1)]++] = packed[i];
+    packed.swap(out);
   }
 }
 
@@ -170,27 +160,41 @@ void radix_sort(std::vector<std::uint64_t>& keys, std::vector<std::uint32_t>& wh
 void CrossWeights::rank_pairs(const MatrixD& g) {
   const size_t m = static_cast<size_t>(m_);
   const size_t n = m * (m > 0 ? m - 1 : 0) / 2;
-  // Pairs in (i, j) order, so that the stable sort leaves equal weights in
-  // that order (any order of equal weights gives the same median).
-  keys_.clear();
-  where_.clear();  // the pair's index i m + j
-  for (size_t i = 0; i < m; ++i)
-    for (size_t j = i + 1; j < m; ++j) {
-      keys_.push_back(order_key(g(static_cast<Index>(i), static_cast<Index>(j))));
-      where_.push_back(static_cast<std::uint32_t>(i * m + j));
+  // Column by column, where g's entries are contiguous (row by row each
+  // read was m doubles from the last).
+  packed_.resize(n);
+  low_.resize(n);
+  size_t p = 0;
+  for (size_t j = 1; j < m; ++j) {
+    const double* column = g.col(static_cast<Index>(j)).data();
+    for (size_t i = 0; i < j; ++i, ++p) {
+      const std::uint64_t key = order_key(column[i]);
+      packed_[p] = (key & ~kLow) | p;
+      low_[p] = static_cast<std::uint32_t>(key);
     }
-  radix_sort(keys_, where_, keys_out_, where_out_, bucket_start_, run_);
-  rank_.resize(m * m);
+  }
+  radix_sort_high(packed_, packed_out_, bucket_start_);
+  // Ascending by the whole key, equal keys by pair, so that the order
+  // depends on the weights alone (any order of equal weights gives the
+  // same median).
+  for (size_t begin = 0; begin < n;) {
+    size_t end = begin + 1;
+    while (end < n && (packed_[end] ^ packed_[begin]) >> 32 == 0) ++end;
+    if (end - begin > 1) sort_run(packed_, low_, begin, end, run_);
+    begin = end;
+  }
+  rank_.resize(n);
   sorted_.resize(n);
   for (size_t r = 0; r < n; ++r) {
-    sorted_[r] = std::bit_cast<double>(keys_[r]);
-    rank_[where_[r]] = static_cast<int>(r);
+    const size_t pair = packed_[r] & kLow;
+    sorted_[r] = std::bit_cast<double>((packed_[r] & ~kLow) | low_[pair]);
+    rank_[pair] = static_cast<int>(r);
   }
 }
 
 void CrossWeights::reset(const MatrixD& g) {
   m_ = static_cast<int>(g.rows());
-  // A pair's index i m + j is held in 32 bits.
+  // A pair's entry in the upper triangle is held in 32 bits.
   POSA_REQUIRE(m_ <= kMaxDims, "partition: at most " + std::to_string(kMaxDims) +
                                    " action dims can be split, got " + std::to_string(m_));
   rank_pairs(g);
@@ -206,8 +210,8 @@ void CrossWeights::reset(const MatrixD& g) {
 }
 
 int CrossWeights::rank_of(int i, int j) const {
-  const int lo = std::min(i, j), hi = std::max(i, j);
-  return rank_[static_cast<size_t>(lo) * static_cast<size_t>(m_) + static_cast<size_t>(hi)];
+  const auto lo = static_cast<size_t>(std::min(i, j)), hi = static_cast<size_t>(std::max(i, j));
+  return rank_[pair_index(lo, hi)];
 }
 
 void CrossWeights::remove_between(const std::vector<int>& a, const std::vector<int>& b) {

@@ -49,6 +49,7 @@ class Agglomeration {
   MatrixD between_;  // total weight between groups, by their rows
   std::vector<double> size_;
   std::vector<bool> alive_;
+  std::vector<int> live_;  // the live groups' rows, ascending
   std::vector<int> label_;
   std::vector<std::vector<int>> members_;
   std::vector<Pair> best_;  // per row a: the first b > a of the largest mean
@@ -81,21 +82,22 @@ class CrossWeights {
 
   int m_ = 0;
   std::vector<double> sorted_;        // every pair's weight, ascending
-  std::vector<int> rank_;             // m x m: pair (min, max)'s index in sorted_
+  std::vector<int> rank_;             // per pair (its upper-triangle entry): its index in sorted_
   std::vector<std::uint64_t> words_;  // bit r: rank r is present
   size_t words_per_group_ = 1;        // words counted by one entry of group_count_
   std::vector<int> group_count_;      // present ranks per group of words
   int present_ = 0;
-  // rank_pairs' scratch: the pairs' keys and indices, and the sort's copies.
-  std::vector<std::uint64_t> keys_, keys_out_;
-  std::vector<std::uint32_t> where_, where_out_;
+  // rank_pairs' scratch: per pair its key's high half over its entry, and
+  // its key's low half; the sort's copy and counters; one run of ties.
+  std::vector<std::uint64_t> packed_, packed_out_;
+  std::vector<std::uint32_t> low_;
   std::vector<size_t> bucket_start_;
-  std::vector<std::pair<std::uint64_t, std::uint32_t>> run_;
+  std::vector<std::pair<std::uint32_t, std::uint32_t>> run_;
 };
 
 // What auto_split(kLinkage, kAverageLinkage) keeps between calls (through
-// a SplitScratch): at m = 1000 its arrays hold about 28 MB (8 MB of
-// weights between groups, 20 MB for the ranking), which fresh memory pays
+// a SplitScratch): at m = 1000 its arrays hold about 24 MB (8 MB of
+// weights between groups, 16 MB for the ranking), which fresh memory pays
 // for with a page fault per 4 KB.
 struct LinkageScratch {
   Agglomeration agglomeration;

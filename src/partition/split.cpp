@@ -462,25 +462,27 @@ void symmetric_part(const MatrixD& w, MatrixD& out) {
 namespace {
 
 // check_weights' checks; true when w is moreover exactly symmetric with a
-// zero diagonal, so that it is its own symmetric_part.
+// zero diagonal, so that it is its own symmetric_part. One pass over the
+// pairs in tiles finds whether every entry off the diagonal is finite and
+// non-negative, the largest of them and the largest gap between the two
+// triangles; only a failed check looks again, entry by entry, to name the
+// first offending entry.
 bool check_weights_exact(const MatrixD& w, const std::string& what) {
   POSA_REQUIRE(w.rows() == w.cols(), what + " must be square, got " + std::to_string(w.rows()) +
                                          "x" + std::to_string(w.cols()));
   POSA_REQUIRE(w.rows() >= 1, what + " is empty (at least one dimension is needed)");
   const Index m = w.rows();
-  // Each column's entries above and below the diagonal in vector code: all
-  // finite and non-negative (a NaN fails >= 0), and the largest of them.
-  double scale = 0.0;
-  bool valid = true;
-  const auto take = [&](const auto& part) {
-    valid = valid && part.allFinite() && (part.array() >= 0.0).all();
-    if (valid && part.size() > 0) scale = std::max(scale, part.maxCoeff());
-  };
-  for (Index j = 0; j < m && valid; ++j) {
-    take(w.col(j).head(j));
-    take(w.col(j).tail(m - 1 - j));
-  }
-  // Else the entry to name, in column order.
+  constexpr double kLargest = std::numeric_limits<double>::max();
+  double scale = 0.0, gap = 0.0;
+  bool valid = true, exact = true;
+  for_each_lower_pair(m, [&](Index i, Index j) {
+    const double x = w(i, j), y = w(j, i);
+    // A NaN fails both comparisons, an infinity the second.
+    valid &= x >= 0.0 && y >= 0.0 && x <= kLargest && y <= kLargest;
+    scale = std::max(scale, std::max(x, y));
+    gap = std::max(gap, std::abs(x - y));
+    exact &= x == y;
+  });
   for (Index j = 0; j < m && !valid; ++j)
     for (Index i = 0; i < m; ++i) {
       if (i == j) continue;
@@ -490,15 +492,14 @@ bool check_weights_exact(const MatrixD& w, const std::string& what) {
       POSA_REQUIRE(x >= 0.0, what + " has a negative entry " + number_text(x) + " at (" +
                                  std::to_string(i) + "," + std::to_string(j) + ")");
     }
-  bool exact = true;
+  if (gap > kSymmetryTolerance * scale)
+    for_each_lower_pair(m, [&](Index i, Index j) {
+      POSA_REQUIRE(std::abs(w(i, j) - w(j, i)) <= kSymmetryTolerance * scale,
+                   what + " is not symmetric: (" + std::to_string(i) + "," + std::to_string(j) +
+                       ") = " + number_text(w(i, j)) + " but (" + std::to_string(j) + "," +
+                       std::to_string(i) + ") = " + number_text(w(j, i)));
+    });
   for (Index i = 0; i < m; ++i) exact = exact && w(i, i) == 0.0;
-  for_each_lower_pair(m, [&](Index i, Index j) {
-    POSA_REQUIRE(std::abs(w(i, j) - w(j, i)) <= kSymmetryTolerance * scale,
-                 what + " is not symmetric: (" + std::to_string(i) + "," + std::to_string(j) +
-                     ") = " + number_text(w(i, j)) + " but (" + std::to_string(j) + "," +
-                     std::to_string(i) + ") = " + number_text(w(j, i)));
-    exact = exact && w(i, j) == w(j, i);
-  });
   return exact;
 }
 

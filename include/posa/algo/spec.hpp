@@ -49,8 +49,8 @@ using Strings = std::vector<std::string>;
   X(threads, int, 2, "", range(1, 256), "threads stepping the environments and running updates")   \
   X(checkpoint_every, int, 1, "iterations", at_least(1), "checkpoint interval")                    \
   X(checkpoint_seconds, double, 60, "seconds", at_least(0),                                        \
-    "and at least this much wall clock since the last checkpoint (0: every checkpoint_every "      \
-    "iterations); the last iteration, a stop and a snapshot always save")                          \
+    "a checkpoint also waits for this much wall clock since the last one (0: every "              \
+    "checkpoint_every iterations); the last iteration, a stop and a snapshot always save")         \
   X(snapshot_every, long, 0, "environment steps", at_least(0),                                   \
     "also keep the checkpoint each time the run passes a multiple of N steps, as "                 \
     "DIR/snapshots/steps_NNNNNNNNN.posa (0: never)")                                               \
