@@ -323,6 +323,15 @@ TEST(PartitionLearningSplit, RejectsBadInput) {
   MatrixD inf = good;
   inf(0, 3) = inf(3, 0) = std::numeric_limits<double>::infinity();
   expect_error([&] { (void)split(inf, 2, SplitMethod::kSpectral); }, {"non-finite"});
+  // Both triangles are checked: an entry bad on one side only is named,
+  // not reported as an asymmetry.
+  MatrixD upper_nan = good;
+  upper_nan(1, 2) = std::numeric_limits<double>::quiet_NaN();
+  expect_error([&] { (void)split(upper_nan, 2, SplitMethod::kGreedy); }, {"non-finite", "(1,2)"});
+  MatrixD lower_negative = good;
+  lower_negative(2, 0) = -1.0;
+  expect_error([&] { (void)split(lower_negative, 2, SplitMethod::kGreedy); },
+               {"negative", "-1", "(2,0)"});
   expect_error([&] { (void)split(good, 2, static_cast<SplitMethod>(42)); }, {"unknown method"});
   const auto linkage = [](const MatrixD& w, double tau) {
     (void)posa::partition::auto_split(w, tau, posa::partition::AutoKRule::kLinkage,
@@ -330,6 +339,9 @@ TEST(PartitionLearningSplit, RejectsBadInput) {
   };
   expect_error([&] { linkage(negative, 2.0); }, {"auto_split", "negative", "(3,1)"});
   expect_error([&] { linkage(asym, 2.0); }, {"auto_split", "not symmetric"});
+  MatrixD lower_inf = good;
+  lower_inf(3, 0) = std::numeric_limits<double>::infinity();
+  expect_error([&] { linkage(lower_inf, 2.0); }, {"auto_split", "non-finite", "(3,0)"});
   expect_error([&] { linkage(good, -1.0); }, {"auto_split", "tau", "-1"});
   expect_error([&] { linkage(good, std::nan("")); }, {"auto_split", "tau"});
 }
