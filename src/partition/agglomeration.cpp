@@ -18,7 +18,6 @@ void Agglomeration::reset(const MatrixD& g) {
   const auto n = static_cast<size_t>(m);
   between_ = g;
   size_.assign(n, 1.0);
-  alive_.assign(n, true);
   label_.resize(n);
   std::iota(label_.begin(), label_.end(), 0);
   members_.resize(n);
@@ -34,13 +33,12 @@ double Agglomeration::mean(int a, int b) const {
 }
 
 void Agglomeration::refresh(int a) {
-  const int m = static_cast<int>(between_.rows());
   Pair best{a, -1, -1.0};
   // between_ stays symmetric, so column a (contiguous) serves as row a.
   const double* column = between_.col(a).data();
   const double size_a = size_[static_cast<size_t>(a)];
-  for (int b = a + 1; b < m; ++b) {
-    if (!alive_[static_cast<size_t>(b)]) continue;
+  for (auto it = std::upper_bound(live_.begin(), live_.end(), a); it != live_.end(); ++it) {
+    const int b = *it;
     const double v = column[b] / (size_a * size_[static_cast<size_t>(b)]);
     if (v > best.mean) best = {a, b, v};
   }
@@ -49,9 +47,9 @@ void Agglomeration::refresh(int a) {
 
 Agglomeration::Pair Agglomeration::closest() const {
   Pair best;
-  for (size_t a = 0; a < best_.size(); ++a) {
-    if (!alive_[a] || best_[a].b < 0) continue;
-    if (best_[a].mean > best.mean) best = best_[a];
+  for (int a : live_) {
+    const Pair& candidate = best_[static_cast<size_t>(a)];
+    if (candidate.b >= 0 && candidate.mean > best.mean) best = candidate;
   }
   return best;
 }
@@ -69,7 +67,6 @@ void Agglomeration::merge(const Pair& p) {
   between_(a, a) = 0.0;
   live_.erase(std::lower_bound(live_.begin(), live_.end(), b));
   size_[static_cast<size_t>(a)] += size_[static_cast<size_t>(b)];
-  alive_[static_cast<size_t>(b)] = false;
   auto& into = members_[static_cast<size_t>(a)];
   for (int d : members_[static_cast<size_t>(b)]) {
     label_[static_cast<size_t>(d)] = a;
@@ -82,8 +79,9 @@ void Agglomeration::merge(const Pair& p) {
   // partner was a or b is scanned again (its mean to a may have fallen);
   // any other keeps its partner unless a now beats it (on a tie the
   // smaller index wins, as in a scan).
-  for (int c = 0; c < a; ++c) {
-    if (!alive_[static_cast<size_t>(c)]) continue;
+  const auto a_at = std::lower_bound(live_.begin(), live_.end(), a);
+  for (auto it = live_.begin(); it != a_at; ++it) {
+    const int c = *it;
     Pair& best = best_[static_cast<size_t>(c)];
     if (best.b == a || best.b == b) {
       refresh(c);
@@ -93,8 +91,8 @@ void Agglomeration::merge(const Pair& p) {
     if (v > best.mean || (v == best.mean && a < best.b)) best = {c, a, v};
   }
   // Rows between a and b only lose b.
-  for (int c = a + 1; c < b; ++c)
-    if (alive_[static_cast<size_t>(c)] && best_[static_cast<size_t>(c)].b == b) refresh(c);
+  for (auto it = a_at + 1; it != live_.end() && *it < b; ++it)
+    if (best_[static_cast<size_t>(*it)].b == b) refresh(*it);
 }
 
 namespace {

@@ -7,9 +7,11 @@
 // order (a < b), b merged into a. Scanning all pairs for it costs O(m^2) a
 // merge and O(m^3) in all (43.6 s at m = 1000, docs/RESULTS.md, "How each
 // phase grows with the action dimension"). Here every row keeps its best
-// partner among the later rows, so finding the pair is a scan of m cached
-// candidates, and a merge recomputes only the rows whose candidate it
-// changed: O(m) a merge unless many rows shared a partner.
+// partner among the later rows, so finding the pair is a scan of the live
+// groups' cached candidates, and a merge recomputes only the rows whose
+// candidate it changed: O(m) a merge unless many rows shared a partner.
+// Every loop walks the sorted list of live groups, so a dead row is never
+// read again.
 
 #include <cstddef>
 #include <cstdint>
@@ -48,8 +50,7 @@ class Agglomeration {
 
   MatrixD between_;  // total weight between groups, by their rows
   std::vector<double> size_;
-  std::vector<bool> alive_;
-  std::vector<int> live_;  // the live groups' rows, ascending
+  std::vector<int> live_;  // the live groups' rows, ascending; a merged row leaves it
   std::vector<int> label_;
   std::vector<std::vector<int>> members_;
   std::vector<Pair> best_;  // per row a: the first b > a of the largest mean
