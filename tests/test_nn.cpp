@@ -295,6 +295,114 @@ TEST(Mlp, FloatAgreesWithDouble) {
   }
 }
 
+// A mask that keeps `share` of each weight (at least one a row), the
+// biases whole.
+VectorD random_mask(const MlpD& net, double share, Rng& rng) {
+  VectorD mask = VectorD::Ones(net.num_params());
+  for (Index l = 0; l < net.num_layers(); ++l) {
+    auto w = net.weight(mask.data(), l);
+    for (Index i = 0; i < w.rows(); ++i) {
+      for (Index j = 0; j < w.cols(); ++j) w(i, j) = rng.uniform() < share ? 1.0 : 0.0;
+      w(i, static_cast<Index>(rng.below(static_cast<std::uint64_t>(w.cols())))) = 1.0;
+    }
+  }
+  return mask;
+}
+
+// A masked network's sparse layers against the dense products of the same
+// (masked) weights: the same output, the same gradients where the mask
+// keeps a weight, none where it drops one, and the same input gradient;
+// a layer that keeps more than kSparseShare stays dense.
+TEST(MlpMask, SparseLayersComputeTheDenseMaskedNetwork) {
+  for (Activation act : {Activation::kTanh, Activation::kRelu}) {
+    const MlpD dense(100, {64, 96}, 24, act);
+    MlpD masked = dense;
+    Rng rng(71);
+    VectorD mask = random_mask(dense, 0.005, rng);
+    masked.weight(mask.data(), 1).setOnes();  // layer 1 keeps every weight: dense
+    masked.use_mask(mask);
+    EXPECT_TRUE(masked.sparse(0));
+    EXPECT_FALSE(masked.sparse(1));
+    EXPECT_TRUE(masked.sparse(2));
+    const VectorD p = random_params(dense, rng).cwiseProduct(mask);
+    const MatrixD x = random_matrix(100, 19, rng);
+    const MatrixD r = random_matrix(24, 19, rng);
+    MlpD::Cache cd, cm;
+    const MatrixD out_dense = dense.forward(p.data(), x, cd);
+    const MatrixD out_masked = masked.forward(p.data(), x, cm);
+    EXPECT_LT((out_dense - out_masked).cwiseAbs().maxCoeff(), 1e-12);
+    VectorD gd = VectorD::Zero(dense.num_params()), gm = VectorD::Constant(dense.num_params(), 0.5);
+    MatrixD gxd, gxm;
+    dense.backward(p.data(), x, cd, r, gd.data(), &gxd);
+    masked.backward(p.data(), x, cm, r, gm.data(), &gxm);
+    gm.array() -= 0.5;  // backward adds to the buffer
+    int dropped = 0;
+    for (Index i = 0; i < dense.num_params(); ++i) {
+      if (mask[i] == 0.0) {
+        EXPECT_EQ(gm[i], 0.0) << i;
+        dropped += std::abs(gd[i]) > 1e-6 ? 1 : 0;
+      } else {
+        EXPECT_NEAR(gm[i], gd[i], 1e-12 * (1.0 + std::abs(gd[i]))) << i;
+      }
+    }
+    EXPECT_GT(dropped, 5000);  // the dense products do move the dropped weights
+    EXPECT_LT((gxd - gxm).cwiseAbs().maxCoeff(), 1e-12);
+  }
+}
+
+// The sparse layers' gradients against central finite differences of the
+// masked network itself, kept weights, biases and inputs.
+TEST(MlpMask, SparseGradientMatchesFiniteDifferences) {
+  MlpD net(60, {60, 60}, 10, Activation::kTanh);
+  Rng rng(72);
+  const VectorD mask = random_mask(net, 0.005, rng);
+  net.use_mask(mask);
+  for (Index l = 0; l < net.num_layers(); ++l) ASSERT_TRUE(net.sparse(l)) << l;
+  const VectorD p = random_params(net, rng).cwiseProduct(mask);
+  const MatrixD x = random_matrix(60, 5, rng), r = random_matrix(10, 5, rng);
+  MlpD::Cache cache;
+  net.forward(p.data(), x, cache);
+  VectorD grad = VectorD::Zero(net.num_params());
+  MatrixD grad_x;
+  net.backward(p.data(), x, cache, r, grad.data(), &grad_x);
+  const double h = 1e-6;
+  int checked = 0;
+  for (Index i = 0; i < net.num_params(); ++i) {
+    if (mask[i] == 0.0) continue;
+    VectorD pp = p, pm = p;
+    pp[i] += h;
+    pm[i] -= h;
+    const double numeric = (loss(net, pp.data(), x, r) - loss(net, pm.data(), x, r)) / (2 * h);
+    EXPECT_NEAR(grad[i], numeric, 1e-6 * std::abs(numeric) + 1e-8) << "parameter " << i;
+    ++checked;
+  }
+  EXPECT_GT(checked, 200);
+  for (Index j = 0; j < x.cols(); ++j) {
+    for (Index i = 0; i < x.rows(); ++i) {
+      MatrixD xp = x, xm = x;
+      xp(i, j) += h;
+      xm(i, j) -= h;
+      const double numeric = (loss(net, p.data(), xp, r) - loss(net, p.data(), xm, r)) / (2 * h);
+      EXPECT_NEAR(grad_x(i, j), numeric, 1e-6 * std::abs(numeric) + 1e-8) << i << ", " << j;
+    }
+  }
+}
+
+TEST(MlpMask, DenseMasksAndWrongSizes) {
+  MlpD net(6, {5}, 3);
+  net.use_mask(VectorD::Ones(net.num_params()));
+  EXPECT_FALSE(net.sparse(0));
+  EXPECT_FALSE(net.sparse(1));
+  try {
+    net.use_mask(VectorD::Ones(net.num_params() - 1));
+    ADD_FAILURE() << "a mask of the wrong size was accepted";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("network mask has 52 values, expected 53"),
+              std::string::npos)
+        << e.what();
+  }
+}
+
 // From the first layer's pre-activation, as a caller forms it: the same
 // output as the whole forward pass, for a single affine layer too.
 TEST(Mlp, ForwardFromThePreActivationIsTheForwardPass) {

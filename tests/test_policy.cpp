@@ -803,6 +803,60 @@ TEST(GaussianPolicyTest, FactoredGradientIsTheDenseGradientMasked) {
   EXPECT_GT(kept, 10);
 }
 
+// 50 factors of 5 observation dims and 2 action dims, hidden layers of 50
+// (one unit a factor): at most 2% of each layer's weights are kept, so
+// every layer is computed from its kept weights alone (nn::MlpT::use_mask).
+// The means, log-probabilities and gradients are those of the dense
+// network at the same, masked, parameters.
+TEST(GaussianPolicyTest, SparseFactoredLayersGiveTheDenseMaskedResults) {
+  GaussianPolicyConfig cfg = make_config(250, 100, Covariance::kBlock);
+  cfg.hidden = {50, 50};
+  for (int i = 0; i < 50; ++i)
+    cfg.mean_factors.push_back(
+        {.obs = {5 * i, 5 * i + 1, 5 * i + 2, 5 * i + 3, 5 * i + 4}, .act = {2 * i, 2 * i + 1}});
+  // Blocks of 2 and 3 dims across the factors, the rest single dims.
+  std::vector<int> labels(100);
+  for (int a = 0; a < 100; ++a) labels[static_cast<size_t>(a)] = a < 10 ? a / 2 : a;
+  labels[10] = labels[11] = labels[12] = 10;
+  const Partition blocks = Partition::from_labels(labels);
+  Policy p(cfg, blocks);
+  Rng rng(61);
+  p.init(rng);
+  for (Index l = 0; l < p.mean_network().num_layers(); ++l)
+    ASSERT_TRUE(p.mean_network().sparse(l)) << "layer " << l;
+  randomize(p, rng);
+  p.params().head(p.mean_network().num_params()).array() *= p.mean_mask().array();
+  GaussianPolicyConfig dense_cfg = cfg;
+  dense_cfg.mean_factors.clear();
+  Policy dense(dense_cfg, blocks);
+  ASSERT_EQ(dense.num_params(), p.num_params());
+  dense.params() = p.params();
+  ASSERT_FALSE(dense.mean_network().sparse(0));
+
+  const MatrixD obs = random_matrix(250, 7, rng);
+  Policy::Workspace ws, wd;
+  const MatrixD mean = p.mean(obs, ws);
+  EXPECT_LT((mean - dense.mean(obs, wd)).cwiseAbs().maxCoeff(), 1e-12);
+  const MatrixD action = mean + random_matrix(100, 7, rng);
+  const MatrixD g = random_matrix(blocks.num_blocks(), 7, rng), r = random_matrix(100, 7, rng),
+                xi = random_matrix(100, 7, rng);
+  Objective obj;
+  obj.obs = &obs;
+  obj.action = &action;
+  obj.g = &g;
+  obj.r = &r;
+  obj.xi = &xi;
+  EXPECT_NEAR(obj.value(p), obj.value(dense), 1e-9 * (1.0 + std::abs(obj.value(dense))));
+  VectorD grad = VectorD::Zero(p.num_params()), grad_dense = VectorD::Zero(p.num_params());
+  obj.accumulate(p, grad);
+  obj.accumulate(dense, grad_dense);
+  const Index net = p.mean_network().num_params();
+  grad_dense.head(net).array() *= p.mean_mask().array();
+  EXPECT_LT((grad - grad_dense).cwiseAbs().maxCoeff(),
+            1e-10 * (1.0 + grad_dense.cwiseAbs().maxCoeff()));
+  EXPECT_GT(grad.head(net).cwiseAbs().maxCoeff(), 1e-3);
+}
+
 TEST(GaussianPolicyTest, FactoredConfigurationErrorsNameTheProblem) {
   GaussianPolicyConfig cfg = factored_config();
   cfg.hidden = {5, 1};

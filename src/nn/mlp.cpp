@@ -63,13 +63,86 @@ const typename MlpT<T>::Mat& MlpT<T>::forward(const T* params, const Eigen::Ref<
   POSA_REQUIRE(x.rows() == input_size(), "network input has " + std::to_string(x.rows()) +
                                              " rows, expected " + std::to_string(input_size()));
   prepare(cache);
-  Mat& h = cache.out[0];
-  h.resize(sizes_[1], x.cols());
+  affine(params, 0, x, cache.out[0], cache);
+  return forward_rest(params, cache);
+}
+
+template <class T>
+void MlpT<T>::affine(const T* params, Index l, const Eigen::Ref<const Mat>& in, Mat& h,
+                     Cache& cache) const {
+  h.resize(sizes_[l + 1], in.cols());
   // The bias first and the product added to it: `=` would zero h before
   // the product accumulates into it, and the bias would take another pass.
-  h.colwise() = bias(params, 0);
-  h.noalias() += weight(params, 0) * x;
-  return forward_rest(params, cache);
+  h.colwise() = bias(params, l);
+  if (!sparse(l)) {
+    h.noalias() += weight(params, l) * in;
+    return;
+  }
+  const SparseLayer& s = sparse_[static_cast<size_t>(l)];
+  Vec& kept = cache.kept[static_cast<size_t>(l)];
+  kept.resize(static_cast<Index>(s.at.size()));
+  const T* w = params + offsets_[l];
+  for (size_t k = 0; k < s.at.size(); ++k) kept[static_cast<Index>(k)] = w[s.at[k]];
+  const Index rows = sizes_[l + 1];
+  for (Index b = 0; b < in.cols(); ++b) {
+    const T* x = in.col(b).data();
+    T* y = h.col(b).data();
+    for (Index r = 0; r < rows; ++r) {
+      T sum = 0;
+      for (Index k = s.row_start[static_cast<size_t>(r)];
+           k < s.row_start[static_cast<size_t>(r) + 1]; ++k)
+        sum += kept[k] * x[s.col[static_cast<size_t>(k)]];
+      y[r] += sum;
+    }
+  }
+}
+
+template <class T>
+void MlpT<T>::sparse_backward(Index l, const Eigen::Ref<const Mat>& in,
+                              const Eigen::Ref<const Mat>& d, Cache& cache, T* grad_w,
+                              Mat* grad_in) const {
+  const SparseLayer& s = sparse_[static_cast<size_t>(l)];
+  const Vec& kept = cache.kept[static_cast<size_t>(l)];
+  Vec& g = cache.kept_grad;
+  g.setZero(static_cast<Index>(s.at.size()));
+  if (grad_in != nullptr) grad_in->setZero(sizes_[l], in.cols());
+  const Index rows = sizes_[l + 1];
+  for (Index b = 0; b < in.cols(); ++b) {
+    const T* x = in.col(b).data();
+    const T* db = d.col(b).data();
+    T* xg = grad_in != nullptr ? grad_in->col(b).data() : nullptr;
+    for (Index r = 0; r < rows; ++r) {
+      const T dr = db[r];
+      const Index k0 = s.row_start[static_cast<size_t>(r)],
+                  k1 = s.row_start[static_cast<size_t>(r) + 1];
+      for (Index k = k0; k < k1; ++k) g[k] += dr * x[s.col[static_cast<size_t>(k)]];
+      if (xg != nullptr)
+        for (Index k = k0; k < k1; ++k) xg[s.col[static_cast<size_t>(k)]] += kept[k] * dr;
+    }
+  }
+  for (size_t k = 0; k < s.at.size(); ++k) grad_w[s.at[k]] += g[static_cast<Index>(k)];
+}
+
+template <class T>
+void MlpT<T>::use_mask(const Vec& mask) {
+  POSA_REQUIRE(mask.size() == num_params_, "network mask has " + std::to_string(mask.size()) +
+                                               " values, expected " + std::to_string(num_params_));
+  sparse_.assign(static_cast<size_t>(num_layers()), SparseLayer{});
+  for (Index l = 0; l < num_layers(); ++l) {
+    const auto m = weight(mask.data(), l);
+    const auto kept = static_cast<double>((m.array() != T(0)).count());
+    if (kept > kSparseShare * static_cast<double>(m.size())) continue;
+    SparseLayer& s = sparse_[static_cast<size_t>(l)];
+    s.row_start.assign(1, 0);
+    for (Index r = 0; r < m.rows(); ++r) {
+      for (Index c = 0; c < m.cols(); ++c) {
+        if (m(r, c) == T(0)) continue;
+        s.col.push_back(c);
+        s.at.push_back(c * m.rows() + r);
+      }
+      s.row_start.push_back(static_cast<Index>(s.col.size()));
+    }
+  }
 }
 
 template <class T>
@@ -89,19 +162,15 @@ void MlpT<T>::prepare(Cache& cache) const {
   const auto layers = static_cast<size_t>(num_layers());
   cache.out.resize(layers);
   cache.delta.resize(layers);
+  cache.kept.resize(layers);
 }
 
 template <class T>
 const typename MlpT<T>::Mat& MlpT<T>::forward_rest(const T* params, Cache& cache) const {
   const auto layers = static_cast<size_t>(num_layers());
-  const Index batch = cache.out[0].cols();
   for (size_t l = 0; l < layers; ++l) {
     Mat& h = cache.out[l];
-    if (l > 0) {
-      h.resize(sizes_[l + 1], batch);
-      h.colwise() = bias(params, static_cast<Index>(l));
-      h.noalias() += weight(params, static_cast<Index>(l)) * cache.out[l - 1];
-    }
+    if (l > 0) affine(params, static_cast<Index>(l), cache.out[l - 1], h, cache);
     if (l + 1 < layers) {
       if (activation_ == Activation::kTanh) {
         h.array() = h.array().tanh();
@@ -128,12 +197,18 @@ void MlpT<T>::backward(const T* params, const Eigen::Ref<const Mat>& x, Cache& c
     const auto li = static_cast<Index>(l);
     Eigen::Map<Mat> gw(grad_params + offsets_[l], sizes_[l + 1], sizes_[l]);
     Eigen::Map<Vec> gb(grad_params + offsets_[l] + sizes_[l + 1] * sizes_[l], sizes_[l + 1]);
+    gb.noalias() += d.rowwise().sum();
+    if (sparse(li)) {
+      Mat* grad_in = l > 0 ? &cache.delta[l - 1] : grad_input;
+      sparse_backward(li, l == 0 ? x : Eigen::Ref<const Mat>(cache.out[l - 1]), d, cache,
+                      grad_params + offsets_[l], grad_in);
+      return;
+    }
     if (l == 0) {
       gw.noalias() += d * x.transpose();
     } else {
       gw.noalias() += d * cache.out[l - 1].transpose();
     }
-    gb.noalias() += d.rowwise().sum();
     if (l > 0) {
       cache.delta[l - 1].resize(sizes_[l], x.cols());
       cache.delta[l - 1].noalias() = weight(params, li).transpose() * d;

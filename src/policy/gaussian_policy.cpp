@@ -141,8 +141,10 @@ GaussianPolicyT<T>::GaussianPolicyT(const GaussianPolicyConfig& config, Partitio
                    " dims but the action has " + std::to_string(config.act_dim));
   update_layout();
   params_ = Vec::Zero(free_start_.back());
-  if (!config.mean_factors.empty())
+  if (!config.mean_factors.empty()) {
     mean_mask_ = factored_mask<T>(net_, config.mean_factors, config.obs_dim, config.act_dim);
+    net_.use_mask(mean_mask_);
+  }
 }
 
 template <class T>

@@ -44,6 +44,10 @@ class MlpT {
     std::vector<Mat>
         out;  // out[l]: output of layer l (post-activation; last is the network output)
     std::vector<Mat> delta;  // scratch for backward
+    // kept[l]: a sparse layer's kept weights (see use_mask), gathered from
+    // the parameters by the forward pass and read again by backward.
+    std::vector<Vec> kept;
+    Vec kept_grad;  // backward's scratch: one sparse layer's kept-weight gradient
   };
 
   // `hidden` may be empty (a single affine layer). Activation applies to
@@ -86,6 +90,28 @@ class MlpT {
                 const Eigen::Ref<const Mat>& grad_out, T* grad_params,
                 Mat* grad_input = nullptr) const;
 
+  // A masked network (docs/ESTIMATORS.md, "The factored policy"): `mask`
+  // holds num_params() values in the parameters' layout, nonzero for a
+  // weight the network keeps and 0 for one that is always zero. A layer
+  // that keeps at most kSparseShare of its weights is from then on computed
+  // from its kept weights alone, forward and backward, in O(kept x batch);
+  // the other layers stay dense products, which read the zeros. The
+  // dropped weights must be zero in every parameter block passed (the
+  // factored policy keeps them so); a sparse layer's backward adds nothing
+  // to their gradients. The biases are never masked.
+  void use_mask(const Vec& mask);
+  [[nodiscard]] bool sparse(Index l) const {
+    return !sparse_.empty() && !sparse_[static_cast<size_t>(l)].row_start.empty();
+  }
+  // A sparse layer's products visit each kept weight once a sample with an
+  // indexed load, about 40 times slower a weight than a dense product of
+  // the same layer, which runs at matrix-product speed over all of them.
+  // Measured (bench_mlp.cpp, BM_FactoredMean, forward and backward of 64
+  // samples): the factored policy of 20 agents, hidden 64 (5% of the
+  // weights kept), 38 us dense and 81 us sparse; 100 agents, hidden 100
+  // (1%), 211 and 118 us; 500 agents, hidden 500 (0.2%), 5.7 ms and 0.61 ms.
+  static constexpr double kSparseShare = 0.025;
+
   // Architecture and parameters; load() checks that the architecture matches.
   void save(io::ByteWriter& out, const T* params) const;
   void load(io::ByteReader& in, T* params) const;
@@ -95,11 +121,27 @@ class MlpT {
   // Layers from the first one's activation on; cache.out[0] holds its
   // pre-activation.
   const Mat& forward_rest(const T* params, Cache& cache) const;
+  // h = W_l in + b_l (h: sizes[l + 1] x batch), dense or sparse.
+  void affine(const T* params, Index l, const Eigen::Ref<const Mat>& in, Mat& h,
+              Cache& cache) const;
+  // A sparse layer's backward: its kept weights' gradients added to
+  // grad_w (the layer's weight block of the gradient) and, if grad_in is
+  // not null, W_l^T d into it.
+  void sparse_backward(Index l, const Eigen::Ref<const Mat>& in, const Eigen::Ref<const Mat>& d,
+                       Cache& cache, T* grad_w, Mat* grad_in) const;
+
+  // A layer's kept weights, by output row: row r's are row_start[r] ..
+  // row_start[r + 1] - 1, each with its input (col) and its index in the
+  // layer's column-major weight (at). Empty row_start: a dense layer.
+  struct SparseLayer {
+    std::vector<Index> row_start, col, at;
+  };
 
   std::vector<Index> sizes_;
   std::vector<Index> offsets_;
   Activation activation_;
   Index num_params_ = 0;
+  std::vector<SparseLayer> sparse_;  // per layer once use_mask is called; empty before
 };
 
 using Mlp = MlpT<Scalar>;
