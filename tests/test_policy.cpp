@@ -563,6 +563,20 @@ struct Objective {
   }
 };
 
+// An objective with every term but the entropy: the log-probabilities of
+// `action` weighted by g, and the reparameterised action mu + L xi
+// weighted by r.
+Objective all_terms(const MatrixD& obs, const MatrixD& action, const MatrixD& g, const MatrixD& r,
+                    const MatrixD& xi) {
+  Objective obj;
+  obj.obs = &obs;
+  obj.action = &action;
+  obj.g = &g;
+  obj.r = &r;
+  obj.xi = &xi;
+  return obj;
+}
+
 VectorD finite_difference(Policy p, const Objective& obj) {
   constexpr double kStep = 1e-5;
   VectorD fd(p.num_params());
@@ -779,12 +793,7 @@ TEST(GaussianPolicyTest, FactoredGradientIsTheDenseGradientMasked) {
   const MatrixD action = manual_mean(p, obs) + random_matrix(4, 4, rng);
   const MatrixD g = random_matrix(2, 4, rng), r = random_matrix(4, 4, rng),
                 xi = random_matrix(4, 4, rng);
-  Objective obj;
-  obj.obs = &obs;
-  obj.action = &action;
-  obj.g = &g;
-  obj.r = &r;
-  obj.xi = &xi;
+  const Objective obj = all_terms(obs, action, g, r, xi);
   VectorD grad = VectorD::Zero(p.num_params());
   obj.accumulate(p, grad);
   const VectorD fd = finite_difference(p, obj);
@@ -840,12 +849,7 @@ TEST(GaussianPolicyTest, SparseFactoredLayersGiveTheDenseMaskedResults) {
   const MatrixD action = mean + random_matrix(100, 7, rng);
   const MatrixD g = random_matrix(blocks.num_blocks(), 7, rng), r = random_matrix(100, 7, rng),
                 xi = random_matrix(100, 7, rng);
-  Objective obj;
-  obj.obs = &obs;
-  obj.action = &action;
-  obj.g = &g;
-  obj.r = &r;
-  obj.xi = &xi;
+  const Objective obj = all_terms(obs, action, g, r, xi);
   EXPECT_NEAR(obj.value(p), obj.value(dense), 1e-9 * (1.0 + std::abs(obj.value(dense))));
   VectorD grad = VectorD::Zero(p.num_params()), grad_dense = VectorD::Zero(p.num_params());
   obj.accumulate(p, grad);
