@@ -595,10 +595,12 @@ void GaussianPolicyT<T>::backward(const Eigen::Ref<const Mat>& obs, Workspace& w
   // The entropy's gradient: dH/d(log L_ii) = 1.
   for (Index i = 0; i < m; ++i) grad_log_l[i] += up.entropy;
   net_.backward(params_.data(), obs, ws.net, ws.grad_mean, grad);
-  if (mean_mask_.size() > 0) {
-    Eigen::Map<Vec> g(grad, mean_mask_.size());
-    g.array() *= mean_mask_.array();
-  }
+  // A dense layer's product gives the cut weights gradients too; a sparse
+  // layer adds none, so only the dense layers' weights are masked.
+  if (mean_mask_.size() > 0)
+    for (Index l = 0; l < net_.num_layers(); ++l)
+      if (!net_.sparse(l))
+        net_.weight(grad, l).array() *= net_.weight(mean_mask_.data(), l).array();
 }
 
 template <class T>
