@@ -249,6 +249,40 @@ TEST(Trainer, FactoredPolicyKeepsItsBlocksApartThroughTraining) {
                          "Hopper-v4 does not"});
 }
 
+// A factored policy of 50 agents with a hidden unit each keeps 2% of its
+// weights in every layer, so each layer is sparse and the update walks the
+// live parameters alone (nn/param_spans.hpp): the cut weights stay zero,
+// the kept ones move, and one thread gives the same run as two.
+TEST(Trainer, SparseFactoredPolicyUpdatesItsLiveParametersAlone) {
+  RunSpec c = small_config("PointMass-n50", 2);
+  c.policy_factored = true;
+  c.policy_hidden = {50, 50};
+  RunSpec one = c;
+  one.threads = 1;
+  Trainer two_threads(c), one_thread(one);
+  const auto& net = two_threads.policy().mean_network();
+  for (Index l = 0; l < net.num_layers(); ++l) ASSERT_TRUE(net.sparse(l)) << l;
+  const VectorD start = two_threads.policy().params().cast<double>();
+  while (!two_threads.done())
+    expect_same(signature(two_threads.iterate()), signature(one_thread.iterate()));
+  EXPECT_EQ(two_threads.policy().params(), one_thread.policy().params());
+  const auto& mask = two_threads.policy().mean_mask();
+  const VectorD end = two_threads.policy().params().cast<double>();
+  int kept = 0, moved = 0;
+  for (Index i = 0; i < net.num_params(); ++i) {
+    if (mask[i] == 0) {
+      EXPECT_EQ(end[i], 0.0) << i;
+    } else {
+      ++kept;
+      moved += end[i] != start[i] ? 1 : 0;
+    }
+  }
+  EXPECT_LT(kept, net.num_params() / 20);
+  EXPECT_GT(moved, kept * 9 / 10);
+  const Index np = two_threads.policy().num_params();
+  EXPECT_NE(end.tail(np - net.num_params()), start.tail(np - net.num_params()));  // log std
+}
+
 // The critic's fit stops on its held-out samples: never more epochs than
 // --critic-epochs; with no held-out share it runs them all. A configuration
 // written before the setting existed (no key) means no held-out share.

@@ -88,7 +88,7 @@ ValueLoss value_loss(Scalar v, Scalar ret, Scalar v_old, Scalar clip, bool clip_
 // share.grad, and the surrogate's statistics into share.surrogate.
 void policy_gradient(const Epoch& e, int index, int which, PolicyShare& share) {
   const Index cols = share.obs.cols();
-  share.grad.setZero();
+  nn::zero(e.ws.policy_live, share.grad);
   share.surrogate = {};
   if (cols == 0) return;
   gather_policy(e, index, share);
@@ -143,7 +143,7 @@ void average_over_ranks(UpdateWorkspace& ws, dist::Communicator& comm) {
 void add_policy_shares(UpdateWorkspace& ws) {
   PolicyShare &first = ws.policy[0], &second = ws.policy[1];
   if (second.obs.cols() == 0) return;
-  first.grad += second.grad;
+  nn::add(ws.policy_live, first.grad, second.grad);
   first.surrogate.loss += second.surrogate.loss;
   first.surrogate.approx_kl += second.surrogate.approx_kl;
   first.surrogate.clip_frac += second.surrogate.clip_frac;
@@ -151,6 +151,13 @@ void add_policy_shares(UpdateWorkspace& ws) {
 
 Vector& part_gradient(UpdateWorkspace& ws, int part) {
   return part == 0 ? ws.policy[0].grad : ws.value.grad;
+}
+
+// The squared norm of a part's gradient (the policy's over its live
+// parameters), in double.
+double squared_gradient_norm(UpdateWorkspace& ws, int part) {
+  return part == 0 ? nn::squared_norm(ws.policy_live, ws.policy[0].grad)
+                   : ws.value.grad.cast<double>().squaredNorm();
 }
 
 // Where the parts of a threaded epoch wait for each other, by spinning: a
@@ -193,7 +200,7 @@ class PartSync {
 double joint_norm(const Epoch& e) {
   UpdateWorkspace& ws = e.ws;
   if (e.comm.size() > 1) average_over_ranks(ws, e.comm);
-  return nn::global_norm({&ws.policy[0].grad, &ws.value.grad});
+  return std::sqrt(0.0 + squared_gradient_norm(ws, 0) + squared_gradient_norm(ws, 1));
 }
 
 // Sums of the minibatch statistics over an iteration, each written by one
@@ -273,9 +280,10 @@ PartGradient gradient(const Epoch& e, int part, int index) {
 void step(const Epoch& e, int part, double norm, const PartGradient& g, UpdateTotals& totals) {
   const auto start = Clock::now();
   Vector& grad = part_gradient(e.ws, part);
-  grad *= nn::clip_factor(norm, e.spec.max_grad_norm);
+  const Scalar clip = nn::clip_factor(norm, e.spec.max_grad_norm);
   if (part == 0) {
-    e.state.policy_adam.step(e.state.policy.params(), grad, e.lr);
+    nn::scale(e.ws.policy_live, grad, clip);
+    e.state.policy_adam.step(e.state.policy.params(), grad, e.lr, e.ws.policy_live);
     const estimator::SurrogateStats& ss = e.ws.policy[0].surrogate;
     PolicyTotals& t = totals.policy;
     t.loss += ss.loss;
@@ -285,6 +293,7 @@ void step(const Epoch& e, int part, double norm, const PartGradient& g, UpdateTo
     ++t.count;
     t.seconds += g.seconds + seconds_since(start);
   } else {
+    grad *= clip;
     e.state.value_adam.step(e.state.value.params, grad, e.value_lr);
     ValueTotals& t = totals.value;
     t.loss += g.value_loss / static_cast<double>(e.spec.minibatch_size());
@@ -330,7 +339,7 @@ void part_epoch(const Epoch& e, int part, PartSync& sync, UpdateTotals& totals) 
                                 : threaded_value_gradient(e, index, shared, sync, g);
       if (!ok) return;
       double(&squared)[2] = ws.squared_norm[index % 2];
-      squared[part] = part_gradient(ws, part).template cast<double>().squaredNorm();
+      squared[part] = squared_gradient_norm(ws, part);
       if (!sync.meet(index)) return;
       step(e, part, std::sqrt(0.0 + squared[0] + squared[1]), g, totals);
       if (part == 0 && shared) sync.post_step();
@@ -450,6 +459,7 @@ UpdateWorkspace make_update_workspace(const RunSpec& spec, const TrainState& sta
   v.val_old.setZero(mb);
   v.grad_v.setZero(1, mb);
   v.grad.setZero(nv);
+  ws.policy_live = state.policy.live_spans();
   fit_blocks(ws, state);
   if (ranks > 1) ws.grad_reduce.setZero(np + nv);
   return ws;

@@ -5,6 +5,7 @@
 
 #include "posa/core/error.hpp"
 #include "posa/io/bytes.hpp"
+#include "posa/nn/param_spans.hpp"
 
 namespace posa::nn {
 
@@ -16,39 +17,63 @@ Adam::Adam(Index num_params, AdamConfig config)
   POSA_REQUIRE(config.weight_decay >= 0, "weight decay must be non-negative");
 }
 
+namespace {
+
+// One Adam step of entries [begin, begin + n) of params, its moments' and
+// grad's, with the bias-corrected step size and epsilon of step t.
+struct AdamStep {
+  Scalar b1, b2, one_minus_b1, one_minus_b2, wd, step, sqrt_c2, eps;
+
+  void apply(Vector& m_all, Vector& v_all, Eigen::Ref<Vector>& params,
+             const Eigen::Ref<const Vector>& grad, Index begin, Index n) const {
+    // Array expressions, so that Eigen vectorises the square root and the
+    // division (a scalar loop with std::sqrt does not vectorise: errno), in
+    // chunks that stay in the L1 cache between the three statements: over
+    // whole vectors each statement streamed its operands from memory again.
+    constexpr Index kChunk = 1024;
+    for (Index at = begin; at < begin + n; at += kChunk) {
+      const Index w = std::min(kChunk, begin + n - at);
+      auto m = m_all.segment(at, w).array();
+      auto v = v_all.segment(at, w).array();
+      auto p = params.segment(at, w).array();
+      const auto g = grad.segment(at, w).array() + wd * p;
+      m = b1 * m + one_minus_b1 * g;
+      v = b2 * v + one_minus_b2 * g.square();
+      p -= step * m / (v.sqrt() / sqrt_c2 + eps);
+    }
+  }
+};
+
+AdamStep next_step(const AdamConfig& config, long t, double lr) {
+  // 1 - beta in double: 1 - float(0.999) is 1.3e-5 away from 0.001 in
+  // relative terms, which would bias the second moment by that much.
+  // Bias correction folded into the step size and epsilon, as in Kingma &
+  // Ba, Sec. 2.
+  const double c1 = 1.0 - std::pow(config.beta1, static_cast<double>(t));
+  const double c2 = 1.0 - std::pow(config.beta2, static_cast<double>(t));
+  return {static_cast<Scalar>(config.beta1),        static_cast<Scalar>(config.beta2),
+          static_cast<Scalar>(1.0 - config.beta1),  static_cast<Scalar>(1.0 - config.beta2),
+          static_cast<Scalar>(config.weight_decay), static_cast<Scalar>(lr / c1),
+          static_cast<Scalar>(std::sqrt(c2)),       static_cast<Scalar>(config.epsilon)};
+}
+
+}  // namespace
+
 void Adam::step(Eigen::Ref<Vector> params, const Eigen::Ref<const Vector>& grad, double lr) {
   POSA_REQUIRE(params.size() == m_.size() && grad.size() == m_.size(),
                "Adam: parameter or gradient size differs from the optimiser's");
   ++t_;
-  const auto b1 = static_cast<Scalar>(config_.beta1);
-  const auto b2 = static_cast<Scalar>(config_.beta2);
-  // 1 - beta in double: 1 - float(0.999) is 1.3e-5 away from 0.001 in
-  // relative terms, which would bias the second moment by that much.
-  const auto one_minus_b1 = static_cast<Scalar>(1.0 - config_.beta1);
-  const auto one_minus_b2 = static_cast<Scalar>(1.0 - config_.beta2);
-  const auto wd = static_cast<Scalar>(config_.weight_decay);
-  // Bias correction folded into the step size and epsilon, as in Kingma & Ba, Sec. 2.
-  const double c1 = 1.0 - std::pow(config_.beta1, static_cast<double>(t_));
-  const double c2 = 1.0 - std::pow(config_.beta2, static_cast<double>(t_));
-  const auto step = static_cast<Scalar>(lr / c1);
-  const auto sqrt_c2 = static_cast<Scalar>(std::sqrt(c2));
-  const auto eps = static_cast<Scalar>(config_.epsilon);
-  // Array expressions, so that Eigen vectorises the square root and the
-  // division (a scalar loop with std::sqrt does not vectorise: errno), in
-  // chunks that stay in the L1 cache between the three statements: over
-  // whole vectors each statement streamed its operands from memory again.
-  constexpr Index kChunk = 1024;
-  const Index n = m_.size();
-  for (Index at = 0; at < n; at += kChunk) {
-    const Index w = std::min(kChunk, n - at);
-    auto m = m_.segment(at, w).array();
-    auto v = v_.segment(at, w).array();
-    auto p = params.segment(at, w).array();
-    const auto g = grad.segment(at, w).array() + wd * p;
-    m = b1 * m + one_minus_b1 * g;
-    v = b2 * v + one_minus_b2 * g.square();
-    p -= step * m / (v.sqrt() / sqrt_c2 + eps);
-  }
+  next_step(config_, t_, lr).apply(m_, v_, params, grad, 0, m_.size());
+}
+
+void Adam::step(Eigen::Ref<Vector> params, const Eigen::Ref<const Vector>& grad, double lr,
+                const ParamSpans& live) {
+  POSA_REQUIRE(params.size() == m_.size() && grad.size() == m_.size(),
+               "Adam: parameter or gradient size differs from the optimiser's");
+  POSA_REQUIRE(live.end() <= m_.size(), "Adam: a parameter span reaches past the parameters");
+  ++t_;
+  const AdamStep s = next_step(config_, t_, lr);
+  for (const Span& span : live.spans()) s.apply(m_, v_, params, grad, span.begin, span.size);
 }
 
 void Adam::set_state(long t, Vector first_moment, Vector second_moment) {

@@ -1,10 +1,12 @@
 #include "posa/nn/mlp.hpp"
 
+#include <algorithm>
 #include <string>
 
 #include "posa/core/error.hpp"
 #include "posa/io/bytes.hpp"
 #include "posa/nn/init.hpp"
+#include "posa/nn/param_spans.hpp"
 
 namespace posa::nn {
 
@@ -142,6 +144,23 @@ void MlpT<T>::use_mask(const Vec& mask) {
       }
       s.row_start.push_back(static_cast<Index>(s.col.size()));
     }
+  }
+}
+
+template <class T>
+void MlpT<T>::add_live_spans(Index offset, ParamSpans& live) const {
+  std::vector<Index> at;
+  for (Index l = 0; l < num_layers(); ++l) {
+    const Index begin = offset + offsets_[static_cast<size_t>(l)];
+    const Index weights = sizes_[l + 1] * sizes_[l];
+    if (!sparse(l)) {
+      live.add(begin, weights + sizes_[l + 1]);
+      continue;
+    }
+    at = sparse_[static_cast<size_t>(l)].at;
+    std::sort(at.begin(), at.end());
+    for (const Index a : at) live.add(begin + a, 1);
+    live.add(begin + weights, sizes_[l + 1]);
   }
 }
 

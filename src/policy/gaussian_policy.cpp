@@ -604,6 +604,14 @@ void GaussianPolicyT<T>::backward(const Eigen::Ref<const Mat>& obs, Workspace& w
 }
 
 template <class T>
+nn::ParamSpans GaussianPolicyT<T>::live_spans() const {
+  nn::ParamSpans live;
+  net_.add_live_spans(0, live);
+  live.add(net_.num_params(), num_params() - net_.num_params());
+  return live;
+}
+
+template <class T>
 void GaussianPolicyT<T>::kl(const Eigen::Ref<const Mat>& mean_old,
                             const Eigen::Ref<const Mat>& factor_old,
                             const Eigen::Ref<const Mat>& mean_new,

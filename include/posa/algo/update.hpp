@@ -28,6 +28,7 @@
 #include "posa/algo/stats.hpp"
 #include "posa/estimator/policy_gradient.hpp"
 #include "posa/estimator/preset.hpp"
+#include "posa/nn/param_spans.hpp"
 
 namespace posa::algo {
 
@@ -59,6 +60,10 @@ struct UpdateWorkspace {
   // outweighs the value network's) is part 1's. Share 0's gradient becomes
   // the minibatch's.
   std::array<PolicyShare, 2> policy;
+  // The policy's parameters that can be nonzero (GaussianPolicy::
+  // live_spans): its gradients are zeroed, added, clipped and stepped over
+  // these alone; their other entries stay zero.
+  nn::ParamSpans policy_live;
   ValuePart value;
   // The parts' squared gradient norms, by minibatch parity (a part may
   // write the next minibatch's before the other has read this one's).

@@ -14,6 +14,8 @@ class ByteReader;
 
 namespace posa::nn {
 
+class ParamSpans;
+
 struct AdamConfig {
   double beta1 = 0.9;
   double beta2 = 0.999;
@@ -29,6 +31,11 @@ class Adam {
 
   // One update of `params` with gradient `grad` at learning rate `lr`.
   void step(Eigen::Ref<Vector> params, const Eigen::Ref<const Vector>& grad, double lr);
+  // The same update of the entries in `live` only (nn/param_spans.hpp):
+  // the others keep their values and moments, as the whole-vector step
+  // leaves them when they and their gradients are zero.
+  void step(Eigen::Ref<Vector> params, const Eigen::Ref<const Vector>& grad, double lr,
+            const ParamSpans& live);
 
   [[nodiscard]] const AdamConfig& config() const { return config_; }
   [[nodiscard]] long steps() const { return t_; }

@@ -17,6 +17,8 @@ class ByteReader;
 
 namespace posa::nn {
 
+class ParamSpans;
+
 enum class Activation { kTanh, kRelu };
 
 // Parses "tanh" or "relu"; anything else is an Error naming the choices.
@@ -111,6 +113,10 @@ class MlpT {
   // weights kept), 38 us dense and 81 us sparse; 100 agents, hidden 100
   // (1%), 211 and 118 us; 500 agents, hidden 500 (0.2%), 5.7 ms and 0.61 ms.
   static constexpr double kSparseShare = 0.025;
+  // Appends to `live` the parameters that can be nonzero, each shifted by
+  // `offset` (the network's place in its owner's vector): every dense
+  // layer whole, a sparse layer's kept weights and its bias.
+  void add_live_spans(Index offset, ParamSpans& live) const;
 
   // Architecture and parameters; load() checks that the architecture matches.
   void save(io::ByteWriter& out, const T* params) const;

@@ -35,6 +35,7 @@
 #include "posa/core/rng.hpp"
 #include "posa/core/types.hpp"
 #include "posa/nn/mlp.hpp"
+#include "posa/nn/param_spans.hpp"
 #include "posa/partition/partition.hpp"
 
 namespace posa::policy {
@@ -155,6 +156,10 @@ class GaussianPolicyT {
   // 1 for each mean-network parameter a factored network keeps, 0 for the
   // weights across factors (empty for a dense network).
   [[nodiscard]] const Vec& mean_mask() const { return mean_mask_; }
+  // The parameters that can be nonzero (nn/param_spans.hpp): all of them,
+  // except a factored network's cut weights in its sparse layers. The
+  // update zeroes, adds, clips and steps these alone.
+  [[nodiscard]] nn::ParamSpans live_spans() const;
 
   // Orthogonal mean network (hidden_gain, output_gain), log L_ii = init_log_std,
   // off-diagonal entries zero. A factored network's weights are masked and
