@@ -73,7 +73,6 @@ void Agglomeration::merge(const Pair& p) {
     into.push_back(d);
   }
   members_[static_cast<size_t>(b)].clear();
-  best_[static_cast<size_t>(b)] = {};
   refresh(a);
   // Rows before a: their weight to a changed and to b is gone. A row whose
   // partner was a or b is scanned again (its mean to a may have fallen);
