@@ -36,6 +36,7 @@ inline const std::map<std::string, std::pair<std::string, std::string>>& two_val
       {"learning_rate", {"0.001", "3e-4"}},
       {"anneal_lr", {"true", "false"}},
       {"kl_target", {"0.01", "0.008"}},
+      {"kl_stop", {"0.02", "0.05"}},
       {"lr_min", {"1e-6", "1e-5"}},
       {"lr_max", {"0.01", "0.003"}},
       {"gamma", {"0.9", "0"}},

@@ -184,3 +184,86 @@ TEST(ValueLearningRate, MovesTheValueNetworkAtItsOwnRate) {
 
 }  // namespace
 }  // namespace posa::algo
+
+namespace posa::algo {
+namespace {
+
+// kl_stop (Stable-Baselines3's target_kl): the update ends at the first
+// minibatch after the iteration's first whose KL, before its step,
+// exceeds 1.5 times it. Counted by the optimisers' steps.
+RunSpec kl_stop_config(const char* estimator, int threads) {
+  RunSpec c = testing::small_spec("Quadratic-m40-k8", estimator, 2);
+  c.seed = 7;
+  c.threads = threads;
+  return c;
+}
+
+// The first iteration's approx KL without kl_stop (the mean over its
+// minibatches: the KL grows through the update, so its last minibatches
+// are above it).
+double first_kl(const RunSpec& c) {
+  Trainer t(c);
+  return t.iterate().approx_kl;
+}
+
+TEST(KlStop, EndsTheUpdateAtTheFirstMinibatchAboveTheBound) {
+  for (int threads : {1, 2}) {
+    RunSpec c = kl_stop_config("ppo", threads);
+    const long full = static_cast<long>(c.epochs) * c.minibatches * 2;  // 2 iterations
+    const double kl = first_kl(c);
+    ASSERT_GT(kl, 1e-4);
+    Trainer off(c);
+    c.kl_stop = 1e9;  // never reached: the same run as without it
+    Trainer loose(c);
+    c.kl_stop = 1e-12;  // every step exceeds it: one step an iteration
+    Trainer tight(c);
+    c.kl_stop = kl / 1.5;  // the bound is the mean KL: reached within the update
+    Trainer middle(c);
+    while (!off.done()) {
+      const IterationStats a = off.iterate(), b = loose.iterate(), t = tight.iterate();
+      testing::expect_same(testing::signature(a), testing::signature(b));
+      // The reported KL is the mean over the minibatches that stepped: the
+      // first one alone, under the policy that collected the batch.
+      EXPECT_LT(std::abs(t.approx_kl), 1e-6) << threads;
+      // From the same policy, the first iteration stops before its KL
+      // reaches the full update's.
+      const IterationStats m = middle.iterate();
+      if (a.iteration == 1) {
+        EXPECT_LT(m.approx_kl, a.approx_kl) << threads;
+      }
+    }
+    EXPECT_EQ(off.state().policy_adam.steps(), full);
+    EXPECT_EQ(loose.state().policy.params(), off.state().policy.params());
+    EXPECT_EQ(tight.state().policy_adam.steps(), 2);
+    EXPECT_EQ(tight.state().value_adam.steps(), 2);  // the value network stops with it
+    EXPECT_GT(middle.state().policy_adam.steps(), 2) << threads;
+    EXPECT_LT(middle.state().policy_adam.steps(), full) << threads;
+    EXPECT_EQ(middle.state().value_adam.steps(), middle.state().policy_adam.steps());
+  }
+}
+
+// One thread and two stop at the same minibatch: the same run.
+TEST(KlStop, OneThreadAndTwoStopAlike) {
+  RunSpec one = kl_stop_config("asdg", 1), two = kl_stop_config("asdg", 2);
+  one.kl_stop = two.kl_stop = first_kl(one) / 1.5;
+  Trainer a(one), b(two);
+  while (!a.done())
+    testing::expect_same(testing::signature(a.iterate()), testing::signature(b.iterate()));
+  const long full = static_cast<long>(one.epochs) * one.minibatches * 2;
+  EXPECT_LT(a.state().policy_adam.steps(), full);
+  EXPECT_EQ(a.state().policy_adam.steps(), b.state().policy_adam.steps());
+  EXPECT_EQ(a.state().policy.params(), b.state().policy.params());
+}
+
+TEST(KlStop, SettingsErrorsNameTheSetting) {
+  RunSpec c = testing::small_spec("Hopper-v4", "ppo", 1);
+  c.kl_stop = 0.0;
+  expect_error([&] { c.validate(); }, {"kl_stop"});
+  c.kl_stop = 0.01;
+  c.ranks = 2;
+  expect_error([&] { c.validate(); },
+               {"kl_stop runs in one process only (each rank's minibatch has its own KL)"});
+}
+
+}  // namespace
+}  // namespace posa::algo

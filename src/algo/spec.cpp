@@ -410,6 +410,8 @@ void RunSpec::validate() const {
                "stop_at_return needs evaluations: set eval_every");
   POSA_REQUIRE(eval_every == 0 || ranks == 1,
                "evaluation during training (eval_every) runs in one process only");
+  POSA_REQUIRE(!kl_stop || ranks == 1,
+               "kl_stop runs in one process only (each rank's minibatch has its own KL)");
   POSA_REQUIRE(video_every == 0 || ranks == 1,
                "recording during training (video_every) runs in one process only");
   {

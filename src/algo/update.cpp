@@ -180,6 +180,10 @@ class PartSync {
     return wait_until(arrivals_, 2 * (i + 1));
   }
   void fail() { failed_.store(true, std::memory_order_release); }
+  // Part 0 found the minibatch's KL above kl_stop, before the meet of
+  // that minibatch: after it both parts end the update.
+  void stop() { stop_.store(true, std::memory_order_release); }
+  [[nodiscard]] bool stopped() const { return stop_.load(std::memory_order_acquire); }
 
  private:
   bool wait_until(const std::atomic<long>& counter, long count) {
@@ -193,6 +197,7 @@ class PartSync {
   alignas(64) std::atomic<long> steps_{0};
   alignas(64) std::atomic<long> arrivals_{0};
   alignas(64) std::atomic<bool> failed_{false};
+  alignas(64) std::atomic<bool> stop_{false};
 };
 
 // The joint norm of both parts' complete gradients (the global-norm clip's),
@@ -276,6 +281,15 @@ PartGradient gradient(const Epoch& e, int part, int index) {
   return g;
 }
 
+// With kl_stop, whether the minibatch's approx KL, measured by its
+// gradient pass (under the policy the last step left), ends the update
+// before this minibatch steps. The iteration's first minibatch sees the
+// policy that collected the batch, and always steps.
+bool kl_exceeded(const Epoch& e, const UpdateTotals& totals) {
+  return e.spec.kl_stop && totals.policy.count > 0 &&
+         static_cast<double>(e.ws.policy[0].surrogate.approx_kl) > 1.5 * *e.spec.kl_stop;
+}
+
 // The part's clipped Adam step and its statistics, given the joint norm.
 void step(const Epoch& e, int part, double norm, const PartGradient& g, UpdateTotals& totals) {
   const auto start = Clock::now();
@@ -338,9 +352,10 @@ void part_epoch(const Epoch& e, int part, PartSync& sync, UpdateTotals& totals) 
       const bool ok = part == 0 ? threaded_policy_gradient(e, index, shared, sync, g)
                                 : threaded_value_gradient(e, index, shared, sync, g);
       if (!ok) return;
+      if (part == 0 && kl_exceeded(e, totals)) sync.stop();
       double(&squared)[2] = ws.squared_norm[index % 2];
       squared[part] = squared_gradient_norm(ws, part);
-      if (!sync.meet(index)) return;
+      if (!sync.meet(index) || sync.stopped()) return;
       step(e, part, std::sqrt(0.0 + squared[0] + squared[1]), g, totals);
       if (part == 0 && shared) sync.post_step();
     }
@@ -351,15 +366,17 @@ void part_epoch(const Epoch& e, int part, PartSync& sync, UpdateTotals& totals) 
 }
 
 // Both parts' minibatches of an epoch in turn, on the calling thread: the
-// same arithmetic in the same order.
-void serial_epoch(const Epoch& e, UpdateTotals& totals) {
+// same arithmetic in the same order. False when kl_stop ended the update.
+bool serial_epoch(const Epoch& e, UpdateTotals& totals) {
   for (int index = 0; index < e.spec.minibatches; ++index) {
     const PartGradient g0 = gradient(e, 0, index), g1 = gradient(e, 1, index);
     add_policy_shares(e.ws);
+    if (kl_exceeded(e, totals)) return false;
     const double norm = joint_norm(e);
     step(e, 0, norm, g0, totals);
     step(e, 1, norm, g1, totals);
   }
+  return true;
 }
 
 // A distributed run's epoch: the parts side by side on the pool, the
@@ -485,7 +502,7 @@ void update_policy_value(const RunSpec& spec, const estimator::EstimatorSpec& es
   for (int epoch = 0; epoch < spec.epochs; ++epoch) {
     shuffle(ws.perm, state.rng);
     if (pool.num_threads() == 1) {
-      serial_epoch(e, totals);
+      if (!serial_epoch(e, totals)) break;
       continue;
     }
     if (workers.comm.size() > 1) {
@@ -503,6 +520,7 @@ void update_policy_value(const RunSpec& spec, const estimator::EstimatorSpec& es
       part_epoch(parts.e, part, parts.sync, parts.totals);
     };
     pool.run(2, job);
+    if (sync.stopped()) break;
   }
   finish_stats(state, totals, lr, stats);
 }

@@ -79,6 +79,9 @@ using Strings = std::vector<std::string>;
     "adapt the learning rate to this approximate KL of an iteration's update: the next "          \
     "iteration's rate is divided by 1.5 above twice it and multiplied by 1.5 below half of it, "   \
     "within [lr_min, lr_max]; needs anneal_lr false (unset: off)")                                 \
+  X(kl_stop, std::optional<double>, std::nullopt, "", positive(),                                  \
+    "end an iteration's update at the first minibatch after its first whose approximate KL, "      \
+    "before its step, exceeds 1.5 times this (Stable-Baselines3's target_kl; unset: off)")        \
   X(lr_min, double, 1e-6, "", positive(), "with kl_target, the lowest learning rate")             \
   X(lr_max, double, 1e-2, "", positive(), "with kl_target, the highest learning rate")            \
   X(gamma, std::optional<double>, std::nullopt, "", range(0, 1),                                   \
