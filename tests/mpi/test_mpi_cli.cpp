@@ -55,6 +55,13 @@ const std::string kRun =
     "--envs 2 --threads 1 --partition-warmup 1 --quiet --out ";
 constexpr size_t kRows = 61;  // header and 60 iterations
 
+// 240 iterations for the interrupted run: on an idle machine the 60 above
+// could all be logged before mpirun passed the signal on to the ranks.
+const std::string kLongRun =
+    " train --env Quadratic-m6-k2 --estimator asdg --steps 245760 --steps-per-iteration 1024 "
+    "--envs 2 --threads 1 --partition-warmup 1 --quiet --out ";
+constexpr size_t kLongRows = 241;  // header and 240 iterations
+
 TEST(MpiCli, TrainsOnTwoRanksAndCountsTheStepsOfBoth) {
   const auto dir = fresh_dir("mpi-train");
   const auto run = run_shell(mpirun(2) + kRun + shell_quote(dir.string()));
@@ -75,16 +82,16 @@ TEST(MpiCli, TrainsOnTwoRanksAndCountsTheStepsOfBoth) {
 
 TEST(MpiCli, InterruptedRunResumesToTheSameRun) {
   const auto straight = fresh_dir("mpi-straight"), cut = fresh_dir("mpi-cut");
-  ASSERT_EQ(run_shell(mpirun(2) + kRun + shell_quote(straight.string())).exit_code, 0);
+  ASSERT_EQ(run_shell(mpirun(2) + kLongRun + shell_quote(straight.string())).exit_code, 0);
 
   // Ctrl-C to mpirun once 4 iterations are logged.
   const std::string csv = (cut / "progress.csv").string();
-  const std::string script = mpirun(2) + kRun + shell_quote(cut.string()) +
+  const std::string script = mpirun(2) + kLongRun + shell_quote(cut.string()) +
                              " & pid=$!; n=0; while [ $(cat " + shell_quote(csv) +
                              " 2>/dev/null | wc -l) -lt 5 ] && [ $n -lt 4800 ]; do sleep 0.05; "
                              "n=$((n+1)); done; kill -INT $pid; wait $pid";
   const auto interrupted = run_shell("bash -c " + shell_quote(script));
-  ASSERT_LT(rows_without_timings(csv).size(), kRows) << "the run ended first";
+  ASSERT_LT(rows_without_timings(csv).size(), kLongRows) << "the run ended first";
   EXPECT_NE(interrupted.exit_code, 0);
   ASSERT_NE(interrupted.output.find("interrupted: saved iteration"), std::string::npos)
       << interrupted.output;
