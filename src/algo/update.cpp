@@ -342,7 +342,7 @@ bool threaded_value_gradient(const Epoch& e, int index, bool shared, PartSync& s
 
 // One part's minibatches of an epoch, on its own thread (one rank). The
 // parts exchange their squared gradient norms for the joint one: the sum
-// nn::global_norm forms, in its order.
+// joint_norm forms on one thread, in its order (policy first).
 void part_epoch(const Epoch& e, int part, PartSync& sync, UpdateTotals& totals) {
   UpdateWorkspace& ws = e.ws;
   const bool shared = ws.policy[1].obs.cols() > 0;
