@@ -71,7 +71,8 @@ def table_row(name, rows, marks, window):
     cells = [name]
     for value in returns_at_marks(rows, marks, window):
         cells.append("" if value is None else f"{value:.2f}")
-    cells.append(f"{statistics.median(float(r['approx_kl']) for r in rows):.3g}")
+    kls = [float(r["approx_kl"]) for r in rows if r["approx_kl"] != ""]
+    cells.append(f"{statistics.median(kls):.3g}" if kls else "")
     epochs = critic_epochs(rows)
     cells.append("" if epochs is None else f"{epochs:.2f}")
     return "| " + " | ".join(cells) + " |"
