@@ -182,12 +182,6 @@ TEST(ValueLearningRate, MovesTheValueNetworkAtItsOwnRate) {
   EXPECT_GT(moved_faster, 3 * moved_plain);
 }
 
-}  // namespace
-}  // namespace posa::algo
-
-namespace posa::algo {
-namespace {
-
 // kl_stop (Stable-Baselines3's target_kl): the update ends at the first
 // minibatch after the iteration's first whose KL, before its step,
 // exceeds 1.5 times it. Counted by the optimisers' steps.

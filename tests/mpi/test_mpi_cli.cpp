@@ -48,18 +48,22 @@ std::vector<std::string> rows_without_timings(const std::filesystem::path& csv) 
   return out;
 }
 
+// The arguments of a run of `iterations` iterations of 1024 steps over
+// both ranks, up to its --out directory.
+std::string train_args(long iterations) {
+  return " train --env Quadratic-m6-k2 --estimator asdg --steps " +
+         std::to_string(1024 * iterations) +
+         " --steps-per-iteration 1024 --envs 2 --threads 1 --partition-warmup 1 --quiet --out ";
+}
+
 // 60 iterations: long enough that a signal sent once a few rows are
 // logged arrives well before the run ends, however fast the machine.
-const std::string kRun =
-    " train --env Quadratic-m6-k2 --estimator asdg --steps 61440 --steps-per-iteration 1024 "
-    "--envs 2 --threads 1 --partition-warmup 1 --quiet --out ";
+const std::string kRun = train_args(60);
 constexpr size_t kRows = 61;  // header and 60 iterations
 
 // 240 iterations for the interrupted run: on an idle machine the 60 above
 // could all be logged before mpirun passed the signal on to the ranks.
-const std::string kLongRun =
-    " train --env Quadratic-m6-k2 --estimator asdg --steps 245760 --steps-per-iteration 1024 "
-    "--envs 2 --threads 1 --partition-warmup 1 --quiet --out ";
+const std::string kLongRun = train_args(240);
 constexpr size_t kLongRows = 241;  // header and 240 iterations
 
 TEST(MpiCli, TrainsOnTwoRanksAndCountsTheStepsOfBoth) {
