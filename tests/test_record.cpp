@@ -32,7 +32,7 @@ using testing::small_spec;
 // An untrained policy of `env` (its random actions move the robot).
 algo::SavedPolicy fresh_policy(const std::string& env) {
   algo::Trainer trainer(small_spec(env, "ppo", 1));
-  return algo::SavedPolicy{trainer.spec(), trainer.policy(), trainer.obs_normalizer(), 0, 0};
+  return algo::current_policy(trainer);
 }
 
 double pixel_variance(const render::Frame& f) {

@@ -70,7 +70,7 @@ TEST(TrainingEval, TheDeterministicMeanIsThatOfItsEpisodes) {
   algo::TrainingEvaluator evaluator(trainer.spec(), algo::task_factory(spec), nullptr, -1);
   const auto e = evaluator.after_iteration(trainer);
   ASSERT_TRUE(e.has_value());
-  algo::SavedPolicy snapshot{trainer.spec(), trainer.policy(), trainer.obs_normalizer(), 1, 0};
+  algo::SavedPolicy snapshot = algo::current_policy(trainer);
   const auto task = algo::make_task(spec);
   Rng seeds(spec.seed, 0xE7A1), unused(0, 0);
   for (int k = 0; k < 3; ++k) {

@@ -1,6 +1,7 @@
 #include "commands.hpp"
 
 #include <algorithm>
+#include <filesystem>
 #include <fstream>
 #include <map>
 #include <sstream>
@@ -58,14 +59,22 @@ std::vector<FileSetting> read_settings(std::istream& in, const std::string& name
       value = value.substr(1, value.size() - 2);
     if (value.size() >= 2 && value.front() == '[' && value.back() == ']')
       value = value.substr(1, value.size() - 2);
-    POSA_REQUIRE(algo::find_setting(key) != nullptr,
+    const algo::Setting* setting = algo::find_setting(key);
+    POSA_REQUIRE(setting != nullptr,
                  where + ": '" + key + "' is not a setting (see posa train --help)");
+    // TOML forbids a key twice; taking the last would hide a mistake.
+    for (const FileSetting& earlier : out)
+      POSA_REQUIRE(algo::find_setting(earlier.key) != setting,
+                   where + ": '" + key + "' is set a second time (first at " + earlier.where + ")");
     out.push_back({key, value, where});
   }
   return out;
 }
 
 std::vector<FileSetting> read_settings_file(const std::string& path) {
+  std::error_code ec;
+  POSA_REQUIRE(!std::filesystem::is_directory(path, ec),
+               "--config: " + path + " is a directory, not a settings file");
   std::ifstream in(path);
   POSA_REQUIRE(static_cast<bool>(in), "--config: cannot open " + path);
   return read_settings(in, path);

@@ -10,9 +10,13 @@ void add_run_settings(CLI::App* sub, algo::RunSpec& spec, std::set<std::string>*
   for (const algo::Setting& s : algo::settings()) {
     std::string help(s.doc);
     if (!s.unit.empty()) help += " (" + std::string(s.unit) + ")";
-    const auto parse = [&spec, &s, given](const CLI::results_t& values) {
+    // A true/false setting given bare (--tensorboard) means true, as the
+    // command's other flags (--quiet, --deterministic) do.
+    const bool boolean = s.type == "true|false";
+    const auto parse = [&spec, &s, given, boolean](const CLI::results_t& values) {
       try {
-        for (const auto& v : values) s.set(spec, v);
+        if (boolean && values.empty()) s.set(spec, "true");
+        for (const auto& v : values) s.set(spec, boolean && v.empty() ? "true" : v);
       } catch (const Error& e) {
         throw CLI::ValidationError(e.what());
       }
@@ -21,37 +25,15 @@ void add_run_settings(CLI::App* sub, algo::RunSpec& spec, std::set<std::string>*
     };
     CLI::Option* opt = sub->add_option(s.flag(), parse, help);
     opt->type_name(std::string(s.type));
+    // expected(0) first marks the option flag-like, so that a bare use
+    // gives "true" rather than the default's text; expected(0, 1) then
+    // lets it take a value.
+    if (boolean) opt->expected(0)->expected(0, 1);
     const std::string def = s.text(defaults);
     if (!def.empty()) opt->default_str(def);
     opt->multi_option_policy(s.repeatable ? CLI::MultiOptionPolicy::TakeAll
                                           : CLI::MultiOptionPolicy::TakeLast);
   }
-}
-
-std::function<void(algo::RunSpec&)> resume_changes(const algo::RunSpec& spec,
-                                                   const std::set<std::string>& given) {
-  algo::RunSpec asked = spec;  // file arguments as a run records them
-  asked.env_plugin = algo::absolute_paths(asked.env_plugin);
-  asked.env_arg = algo::absolute_file_options(asked.env_arg);
-  return [asked, given](algo::RunSpec& run) {
-    std::string changeable;
-    for (const algo::Setting& s : algo::settings())
-      if (algo::may_change_on_resume(s.name)) {
-        if (!changeable.empty()) changeable += ", ";
-        changeable += s.flag();
-      }
-    for (const algo::Setting& s : algo::settings()) {
-      if (given.count(std::string(s.name)) == 0) continue;
-      const std::string value = s.text(asked);
-      if (algo::may_change_on_resume(s.name)) {
-        s.set(run, value);
-      } else {
-        POSA_REQUIRE(value == s.text(run),
-                     s.flag() + " " + value + " differs from the run's config (" + s.text(run) +
-                         "): a resumed run keeps its settings; only " + changeable + " may change");
-      }
-    }
-  };
 }
 
 std::string threads_warning(const algo::RunSpec& spec, unsigned cores) {

@@ -18,13 +18,6 @@ namespace posa::cli {
 // the name of every setting the command line (or its --config) sets.
 void add_run_settings(CLI::App* sub, algo::RunSpec& spec, std::set<std::string>* given = nullptr);
 
-// For posa train --resume: the change the `given` settings of `spec` make
-// to the run's own specification. Those that may change on resume are
-// applied; any other must equal the run's (an Error naming the flag and
-// the run's value otherwise), since a resumed run keeps its settings.
-std::function<void(algo::RunSpec&)> resume_changes(const algo::RunSpec& spec,
-                                                   const std::set<std::string>& given);
-
 // A one-line warning ("" when there is none) for more threads than help:
 // more than `cores`, or than the environments the threads step. Both
 // make training slower, not faster (docs/RESULTS.md, "Reliability").

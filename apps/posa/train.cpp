@@ -3,9 +3,13 @@
 
 #include <unistd.h>
 
+#include <chrono>
 #include <cmath>
+#include <condition_variable>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
+#include <mutex>
 #include <optional>
 #include <set>
 #include <thread>
@@ -45,6 +49,58 @@ void print_start(const algo::RunSpec& cfg, const fs::path& dir) {
   if (cfg.ranks > 1) std::fprintf(stderr, " on %d ranks", cfg.ranks);
   std::fprintf(stderr, ") -> %s\n", dir.c_str());
 }
+
+// Until the first iteration ends, a line every so often saying that it is
+// still running: with wide networks (--policy-hidden 20000,20000) or a
+// large batch an iteration takes minutes, and nothing else is printed
+// until it ends. The first after 30 s, then at 2, 5, 10, 20, ... minutes.
+// POSA_FIRST_NOTICE_SECONDS changes the 30 s (for the tests).
+class FirstIterationNotice {
+ public:
+  explicit FirstIterationNotice(const algo::RunSpec& cfg)
+      : thread_([this, batch = cfg.global_batch_size()] { watch(batch); }) {}
+  ~FirstIterationNotice() { finish(); }
+  FirstIterationNotice(const FirstIterationNotice&) = delete;
+  FirstIterationNotice& operator=(const FirstIterationNotice&) = delete;
+  // The first iteration has ended: no more notices.
+  void finish() {
+    {
+      const std::lock_guard lock(mutex_);
+      done_ = true;
+    }
+    wake_.notify_all();
+    if (thread_.joinable()) thread_.join();
+  }
+
+ private:
+  void watch(long batch) {
+    const auto start = std::chrono::steady_clock::now();
+    const char* first = std::getenv("POSA_FIRST_NOTICE_SECONDS");
+    double next = first != nullptr ? std::atof(first) : 30.0;  // seconds
+    std::unique_lock lock(mutex_);
+    while (!wake_.wait_until(lock, start + std::chrono::duration<double>(next),
+                             [this] { return done_; })) {
+      std::fprintf(stderr,
+                   "posa train: the first iteration (%ld steps) is still running after %s; the "
+                   "progress line comes when it ends\n",
+                   batch, duration_text(next).c_str());
+      next = next < 120 ? 120 : next < 300 ? 300 : next * 2;
+    }
+  }
+  static std::string duration_text(double seconds) {
+    char text[32];
+    if (seconds < 60) {
+      std::snprintf(text, sizeof text, "%g s", seconds);
+    } else {
+      std::snprintf(text, sizeof text, "%.0f min", seconds / 60);
+    }
+    return text;
+  }
+  std::mutex mutex_;
+  std::condition_variable wake_;
+  bool done_ = false;
+  std::thread thread_;  // last: it starts once the members it uses exist
+};
 
 // The progress line: rewritten in place on a terminal, every 10th
 // iteration otherwise; and the share of time spent communicating.
@@ -94,8 +150,9 @@ int run_train(TrainOptions& opt) {
                std::string(opt.out.empty() ? "--overwrite" : "--out") +
                    " cannot be used with --resume: a resumed run continues in its own directory");
   std::unique_ptr<algo::Trainer> trainer =
-      resuming ? algo::resume_trainer(dir, comm, nullptr, resume_changes(opt.config, opt.given))
-               : std::make_unique<algo::Trainer>(opt.config, &comm);
+      resuming
+          ? algo::resume_trainer(dir, comm, nullptr, algo::resume_changes(opt.config, opt.given))
+          : std::make_unique<algo::Trainer>(opt.config, &comm);
   // Likewise a run that cannot record (no GL, no ffmpeg, no model).
   std::optional<algo::TrainingRecorder> recorder;
   if (writer && trainer->spec().video_every > 0)
@@ -109,6 +166,7 @@ int run_train(TrainOptions& opt) {
   const algo::RunSpec& cfg = trainer->spec();
   const bool quiet = opt.quiet || !writer;
   if (!quiet) print_start(cfg, dir);
+
   const std::string threads = threads_warning(cfg, std::thread::hardware_concurrency());
   if (writer && !threads.empty()) std::fprintf(stderr, "%s\n", threads.c_str());
   const std::string rank =
@@ -126,7 +184,10 @@ int run_train(TrainOptions& opt) {
     return algo::StopOnSignals::requested() || (evaluator && evaluator->reached_target());
   };
   algo::TrainingAlarms alarms(cfg);
+  std::optional<FirstIterationNotice> notice;
+  if (!quiet) notice.emplace(cfg);
   hooks.after_iteration = [&](const algo::IterationStats& s) {
+    if (notice) notice.reset();
     if (!quiet) line(s);
     if (writer)
       for (const std::string& alarm : alarms.after_iteration(s))

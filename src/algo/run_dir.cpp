@@ -6,6 +6,7 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
+#include "posa/algo/task.hpp"
 #include "posa/algo/trainer.hpp"
 #include "posa/algo/training_eval.hpp"
 #include "posa/core/error.hpp"
@@ -158,6 +159,31 @@ fs::path RunDirectory::save_snapshot(const io::Checkpoint& checkpoint, long tota
   fs::create_directories(dir);
   checkpoint.write(dir / name);
   return dir / name;
+}
+
+std::function<void(RunSpec&)> resume_changes(
+    const RunSpec& asked, const std::set<std::string>& given,
+    const std::function<std::string(const Setting&)>& name_of) {
+  RunSpec file_args = asked;  // file arguments as a run records them
+  file_args.env_plugin = absolute_paths(file_args.env_plugin);
+  file_args.env_arg = absolute_file_options(file_args.env_arg);
+  const auto name = [name_of](const Setting& s) { return name_of ? name_of(s) : s.flag(); };
+  return [file_args, given, name](RunSpec& run) {
+    std::string changeable;
+    for (const Setting& s : settings())
+      if (may_change_on_resume(s.name)) changeable += (changeable.empty() ? "" : ", ") + name(s);
+    for (const Setting& s : settings()) {
+      if (given.count(std::string(s.name)) == 0) continue;
+      const std::string value = s.text(file_args);
+      if (may_change_on_resume(s.name)) {
+        s.set(run, value);
+      } else {
+        POSA_REQUIRE(value == s.text(run),
+                     name(s) + " " + value + " differs from the run's config (" + s.text(run) +
+                         "): a resumed run keeps its settings; only " + changeable + " may change");
+      }
+    }
+  };
 }
 
 std::unique_ptr<Trainer> resume_trainer(const fs::path& dir, dist::Communicator& comm,

@@ -259,6 +259,13 @@ void Trainer::checkpoint(io::Checkpoint& ck) const {
   cfg["version"] = kVersion;
   const std::string text = cfg.dump();
   ck.set("config", {text.begin(), text.end()});
+  // The task's action bounds, for a policy acting without its task (one
+  // of the user's own, which posa cannot make again); Trainer::load does
+  // not read them.
+  io::ByteWriter bounds(old.take("action_bounds"));
+  bounds.put_matrix(envs.env(0).action_low());
+  bounds.put_matrix(envs.env(0).action_high());
+  ck.set("action_bounds", bounds.take());
   transfer_sections(state, spec_, envs, 0, [&](const std::string& name, const auto& body) {
     io::ByteWriter w(old.take(name));
     Transfer t(w);

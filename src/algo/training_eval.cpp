@@ -66,8 +66,7 @@ TrainingEvaluator::TrainingEvaluator(const RunSpec& spec, const env::EnvFactory&
 }
 
 Evaluation TrainingEvaluator::evaluate(Trainer& trainer) {
-  SavedPolicy snapshot{trainer.spec(), trainer.policy(), trainer.obs_normalizer(),
-                       trainer.iteration(), trainer.total_steps()};
+  SavedPolicy snapshot = current_policy(trainer);
   const int n = spec_.eval_episodes;
   const int tasks = std::min<int>(n, static_cast<int>(envs_.size()));
   std::vector<SavedPolicy> copies(static_cast<size_t>(tasks), snapshot);
@@ -116,7 +115,10 @@ std::optional<Evaluation> TrainingEvaluator::after_iteration(Trainer& trainer) {
 void TrainingEvaluator::finish_cut_off(Trainer& trainer) {
   if (dir_ == nullptr || logged_.last < 0) return;
   const long k = trainer.iteration();
-  if (k > 0 && k % spec_.eval_every == 0 && logged_.last != k) {
+  // Due after every eval_every-th iteration and after the last (a run that
+  // ends between multiples is evaluated at its end too).
+  const bool due = k > 0 && (k % spec_.eval_every == 0 || trainer.done());
+  if (due && logged_.last != k) {
     (void)after_iteration(trainer);  // its row, and best.posa if it is the best
     return;
   }

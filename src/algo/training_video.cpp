@@ -22,8 +22,7 @@ TrainingRecorder::~TrainingRecorder() = default;
 
 std::filesystem::path TrainingRecorder::after_iteration(Trainer& trainer) {
   if (trainer.iteration() % spec_.video_every != 0 && !trainer.done()) return {};
-  SavedPolicy snapshot{trainer.spec(), trainer.policy(), trainer.obs_normalizer(),
-                       trainer.iteration(), trainer.total_steps()};
+  SavedPolicy snapshot = current_policy(trainer);
   char name[32];
   std::snprintf(name, sizeof name, "iter_%06ld.mp4", trainer.iteration());
   std::filesystem::create_directories(dir_);

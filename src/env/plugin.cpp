@@ -42,8 +42,12 @@ PluginFunction open_plugin(const std::string& path) {
 
 void load_env_plugin(const std::string& path) {
   std::error_code ec;
-  POSA_REQUIRE(std::filesystem::is_regular_file(path, ec),
-               "env plugin '" + path + "': no such file");
+  const auto status = std::filesystem::status(path, ec);
+  POSA_REQUIRE(std::filesystem::exists(status), "env plugin '" + path + "': no such file");
+  POSA_REQUIRE(!std::filesystem::is_directory(status),
+               "env plugin '" + path + "' is a directory, not a shared library");
+  POSA_REQUIRE(std::filesystem::is_regular_file(status),
+               "env plugin '" + path + "' is not a regular file (a shared library is)");
   const std::string canonical = std::filesystem::canonical(path).string();
   Loaded& l = loaded();
   const std::lock_guard lock(l.mutex);

@@ -1,5 +1,6 @@
 #include "posa/env/registry.hpp"
 
+#include <algorithm>
 #include <mutex>
 #include <optional>
 #include <regex>
@@ -121,6 +122,16 @@ std::optional<Registered> find_family(const std::string& id) {
   return std::nullopt;
 }
 
+// The copies of the innermost task that a (possibly nested) composite id
+// holds: 4x-8x-Hopper-v4 holds 32. Each count is read from at most three
+// digits, so the product cannot overflow before it is compared.
+long nested_copies(const std::string& id) {
+  static const std::regex composite(R"(^([0-9]+)x-(.+)$)");
+  std::smatch match;
+  if (!std::regex_match(id, match, composite)) return 1;
+  return std::stol(match[1].str().substr(0, 3)) * std::min(nested_copies(match[2].str()), 1000L);
+}
+
 std::unique_ptr<Env> make_composite(const std::string& id, const EnvArgs& args) {
   static const std::regex composite(R"(^([0-9]+)x-(.+)$)");
   std::smatch match;
@@ -129,6 +140,13 @@ std::unique_ptr<Env> make_composite(const std::string& id, const EnvArgs& args) 
   POSA_REQUIRE(
       n >= 1 && n <= kMaxCopies,
       "composite '" + id + "': the number of copies must be 1.." + std::to_string(kMaxCopies));
+  // Nested composites multiply: the bound is on the copies of the task
+  // inside, so that 64x-64x-Hopper-v4 (4,096 Hoppers) is refused too.
+  const long total = nested_copies(id);
+  POSA_REQUIRE(total <= kMaxCopies, "composite '" + id + "' holds " + std::to_string(total) +
+                                        " copies of its task in all; nested composites multiply, "
+                                        "and at most " +
+                                        std::to_string(kMaxCopies) + " copies are allowed");
   // `independent` is the composite's; every other option goes to the copies.
   EnvArgs copy_args = args;
   bool independent = false;

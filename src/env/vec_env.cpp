@@ -1,5 +1,7 @@
 #include "posa/env/vec_env.hpp"
 
+#include <cmath>
+
 #include "posa/core/error.hpp"
 #include "posa/io/bytes.hpp"
 
@@ -8,8 +10,9 @@ namespace posa::env {
 VecEnv::VecEnv(const EnvFactory& factory, int num_envs, int num_threads, std::uint64_t seed,
                std::uint64_t first_stream)
     : pool_(num_threads) {
-  POSA_REQUIRE(num_envs >= 1,
-               "the number of environments must be at least 1, got " + std::to_string(num_envs));
+  POSA_REQUIRE(num_envs >= 1 && num_envs <= kMaxEnvs, "the number of environments must be 1.." +
+                                                          std::to_string(kMaxEnvs) + ", got " +
+                                                          std::to_string(num_envs));
   for (int i = 0; i < num_envs; ++i) {
     envs_.push_back(factory());
     rngs_.emplace_back(seed, first_stream + static_cast<std::uint64_t>(i));
@@ -29,7 +32,18 @@ VecEnv::VecEnv(const EnvFactory& factory, int num_envs, int num_threads, std::ui
     const auto n = static_cast<std::size_t>(obs_.rows());
     envs_[static_cast<size_t>(i)]->reset(rngs_[static_cast<size_t>(i)].next_u64(),
                                          {obs_.col(i).data(), n});
+    check_observation(i, "reset");
   };
+}
+
+void VecEnv::check_observation(int i, const char* after) const {
+  const auto col = obs_.col(i);
+  if (col.allFinite()) return;
+  Index j = 0;
+  while (std::isfinite(col[j])) ++j;
+  throw Error(envs_[static_cast<size_t>(i)]->id() + " (environment " + std::to_string(i) +
+              ") returned a non-finite observation[" + std::to_string(j) + "] (" +
+              std::to_string(col[j]) + ") from " + after);
 }
 
 void VecEnv::reset() {
@@ -45,6 +59,10 @@ void VecEnv::step_one(int i) {
   const auto m = static_cast<std::size_t>(actions_.rows());
   Env& e = *envs_[ii];
   const StepResult r = e.step({actions_.col(i).data(), m}, {obs_.col(i).data(), n});
+  POSA_REQUIRE(std::isfinite(r.reward), e.id() + " (environment " + std::to_string(i) +
+                                            ") returned a non-finite reward (" +
+                                            std::to_string(r.reward) + ") from step()");
+  check_observation(i, "step()");
   rewards_[i] = r.reward;
   terminated_[ii] = r.terminated ? 1 : 0;
   truncated_[ii] = r.truncated ? 1 : 0;

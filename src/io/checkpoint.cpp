@@ -231,6 +231,10 @@ void write_parts_atomic(const std::filesystem::path& path,
 }
 
 std::vector<std::uint8_t> read_file(const std::filesystem::path& path) {
+  // A directory opens as a stream whose size reads as huge (bad_alloc).
+  std::error_code ec;
+  POSA_REQUIRE(!std::filesystem::is_directory(path, ec),
+               path.string() + " is a directory, not a file");
   std::ifstream in(path, std::ios::binary);
   POSA_REQUIRE(static_cast<bool>(in), "cannot open " + path.string() + ": " + errno_text());
   // Read whole: byte by byte through stream iterators a 150 MB checkpoint

@@ -8,6 +8,7 @@
 #include <filesystem>
 #include <functional>
 #include <memory>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -82,6 +83,18 @@ void check_logs(const std::filesystem::path& dir, const RunSpec& spec, long iter
 // scalar of `writer` at `step`.
 void log_scalars(io::EventWriter& writer, const std::vector<std::string>& columns,
                  const std::vector<std::string>& row, long step);
+
+// The change a resume makes to the run's own specification, from the
+// settings a caller asked for: `asked` holds them, `given` names those the
+// caller set (the command line's flags, Python's keywords). Those that may
+// change on resume (may_change_on_resume) are applied; any other must
+// equal the run's, else an Error naming it as `name_of` writes a setting
+// (its flag, --steps, by default) and the run's value: a resumed run keeps
+// its settings. Plugin paths and file options compare as the run records
+// them (absolute).
+std::function<void(RunSpec&)> resume_changes(
+    const RunSpec& asked, const std::set<std::string>& given,
+    const std::function<std::string(const Setting&)>& name_of = nullptr);
 
 // The trainer of the run saved in `dir`: rank 0 reads its checkpoint and
 // broadcasts it (a collective; every rank passes the same dir). With

@@ -24,10 +24,17 @@ struct FinishedEpisode {
   bool terminated = false;
 };
 
+// The most environments one VecEnv steps (the envs setting's bound too):
+// each holds its own simulation, and 100,000 Hoppers took 18.8 GB.
+inline constexpr int kMaxEnvs = 4096;
+
 class VecEnv {
  public:
   // Environment i draws from stream first_stream + i of the seed (workers
-  // of one distributed run use disjoint streams).
+  // of one distributed run use disjoint streams). At most kMaxEnvs. Every
+  // observation and reward an environment returns is checked finite: an
+  // Error names the environment, the entry and the step, since a NaN
+  // would enter the normaliser's statistics and spoil the run silently.
   VecEnv(const EnvFactory& factory, int num_envs, int num_threads, std::uint64_t seed,
          std::uint64_t first_stream = 0);
 
@@ -67,6 +74,9 @@ class VecEnv {
 
  private:
   void step_one(int i);
+  // An Error naming environment i and its first non-finite observation
+  // entry, if its column of obs_ has one; `after` names the call.
+  void check_observation(int i, const char* after) const;
 
   std::vector<std::unique_ptr<Env>> envs_;
   std::vector<Rng> rngs_;
