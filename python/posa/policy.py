@@ -15,15 +15,21 @@ class Policy:
     batch (B, obs_dim) and returns actions of the same leading shape, with
     the run's frozen observation normaliser applied and the actions clipped
     to the task's bounds; stochastic actions draw from a generator seeded by
-    ``seed``. ``evaluate(episodes=10, deterministic=False, seed=12345)``
+    ``seed``; acting needs no environment. ``env`` is the run's
+    environment when posa cannot make it from its id (a Python environment:
+    the object, its class or a factory), for ``evaluate`` and ``record``.
+    ``evaluate(episodes=10, deterministic=False, seed=12345)``
     runs episodes exactly as ``posa eval`` does and returns its JSON as a
     dict. ``record(out, ...)`` writes a video as ``posa record`` does, and
     ``frames(...)`` returns its frames as an array.
     """
 
-    def __init__(self, run_dir, seed=0, best=False):
+    def __init__(self, run_dir, seed=0, best=False, env=None):
+        from .run import _factory  # run imports this module
+
         self.run_dir = os.fspath(run_dir)
-        self._policy = _posa.Policy(self.run_dir, seed, best)
+        self._policy = _posa.Policy(self.run_dir, seed, best,
+                                    None if env is None else _factory(env))
         self.config = json.loads(self._policy.config_json)
         self.partition = self._policy.partition
         self.iteration = self._policy.iteration
@@ -62,7 +68,9 @@ class Policy:
         return f"<posa.Policy {self.config['env']} {self.config['estimator']} of {self.run_dir}>"
 
 
-def load(run_dir, seed=0, best=False):
+def load(run_dir, seed=0, best=False, env=None):
     """The policy of ``run_dir/checkpoint.posa`` (``best=True``: of
-    ``best.posa``, the best evaluated during training)."""
-    return Policy(run_dir, seed=seed, best=best)
+    ``best.posa``, the best evaluated during training). ``env``: the run's
+    Python environment (object, class or factory), for evaluating a run of
+    one; acting needs none."""
+    return Policy(run_dir, seed=seed, best=best, env=env)

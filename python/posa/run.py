@@ -26,8 +26,8 @@ class Run:
         evaluations = os.path.join(self.dir, "eval.csv")
         self.evaluations = _read_progress(evaluations) if os.path.exists(evaluations) else None
 
-    def load(self, seed=0, best=False):
-        return Policy(self.dir, seed=seed, best=best)
+    def load(self, seed=0, best=False, env=None):
+        return Policy(self.dir, seed=seed, best=best, env=env)
 
     def __repr__(self):
         return f"<posa.Run {self.dir}>"
@@ -48,16 +48,27 @@ def _read_progress(path):
 
 
 def _is_env(obj):
-    return hasattr(obj, "step") and hasattr(obj, "reset")
+    """An environment object (not its class, which is a factory)."""
+    return not isinstance(obj, type) and hasattr(obj, "step") and hasattr(obj, "reset")
 
 
 def _factory(env):
-    """A function making one environment per call, for the trainer's workers."""
+    """A function making one environment per call, for the trainer's
+    workers: the object itself first, then copies of it; a class or any
+    other callable is called."""
     if _is_env(env):
         first = [env]
 
         def make_copy():
-            return first.pop() if first else copy.deepcopy(env)
+            if first:
+                return first.pop()
+            try:
+                return copy.deepcopy(env)
+            except Exception as e:
+                raise TypeError(
+                    f"env {type(env).__name__}: the object cannot be copied for a second "
+                    f"environment ({type(e).__name__}: {e}); pass a factory instead, such as its "
+                    f"class (env={type(env).__name__}) or a function returning a new one") from e
 
         return make_copy
     if callable(env):
@@ -65,35 +76,64 @@ def _factory(env):
     raise ValueError(f"env must be an id, an environment or a factory of environments, got {env!r}")
 
 
-def train(env="Hopper-v4", estimator="ppo", steps=None, out=None, overwrite=False, resume=None,
+def _env_name(env):
+    """The id a run of a Python environment records (config.json's env)."""
+    name = getattr(env, "id", None) if not isinstance(env, type) else None
+    if not name:
+        name = env.__name__ if isinstance(env, type) else getattr(env, "__name__", None)
+    if not name or name.startswith("<"):  # a lambda
+        name = type(env).__name__ if _is_env(env) else "PythonEnv"
+    return str(name)
+
+
+def train(env=None, estimator=None, steps=None, out=None, overwrite=False, resume=None,
           progress=None, **settings):
     """Trains a policy into a run directory and returns it as a Run.
 
-    ``env`` is a posa id (``"Hopper-v4"``, ``"Quadratic-m6-k2"``), an object
-    with Gymnasium's ``Env`` methods (copied once per parallel environment,
-    ``envs``), or a function returning such objects. The other keywords are
-    posa train's settings, named as on its command line with ``_`` for
-    ``-`` (``learning_rate=1e-3``, ``envs=8``, ``env_arg=["state=zero"]``).
-    ``out`` is the run directory (default ``runs/<env>-<estimator>-s<seed>``);
-    ``resume`` continues the run in that directory (give the same ``env``
-    object or factory for a Python environment). ``progress(iteration,
-    total_steps, mean_return)`` is called after every iteration. Ctrl-C
-    stops at the next iteration with the run saved, and raises
-    KeyboardInterrupt. The warnings of posa train about settings that do
-    not suit the task (a policy step far beyond the trust region, a critic
-    that never keeps an epoch of its fit) are RuntimeWarnings; a filter
-    that makes them errors stops the run there, saved, and raises.
+    ``env`` is a posa id (``"Hopper-v4"``, the default; ``"Quadratic-m6-k2"``),
+    an object with Gymnasium's ``Env`` methods (copied once per parallel
+    environment, ``envs``; an object that cannot be copied needs a
+    factory), or a factory of such objects: its class, or a function
+    returning one. The other keywords are posa train's settings, named as
+    on its command line with ``_`` for ``-`` (``learning_rate=1e-3``,
+    ``envs=8``, ``env_arg=["state=zero"]``; ``estimator`` defaults to
+    ``"ppo"``). ``out`` is the run directory (default
+    ``runs/<env>-<estimator>-s<seed>``).
+
+    ``resume=DIR`` continues the run in DIR exactly as ``posa train
+    --resume`` does: with its own settings, ``steps`` (to extend it or end
+    it sooner), ``threads``, ``checkpoint_every``, ``checkpoint_seconds``
+    and ``snapshot_every`` may change; any other setting given must be the
+    run's (a ValueError names it), and ``out`` and ``overwrite`` cannot be
+    given. A run of a Python environment needs its ``env`` again (the
+    object, class or factory). An evaluation a crash cut off is done again.
+
+    ``progress(iteration, total_steps, mean_return)`` is called after every
+    iteration. Ctrl-C stops at the next iteration with the run saved, and
+    raises KeyboardInterrupt. The warnings of posa train about settings
+    that do not suit the task (a policy step far beyond the trust region, a
+    critic that never keeps an epoch of its fit) are RuntimeWarnings; a
+    filter that makes them errors stops the run there, saved, and raises.
     """
-    values = {"estimator": estimator, **settings}
+    values = dict(settings)
+    if estimator is not None:
+        values["estimator"] = estimator
     if steps is not None:
         values["steps"] = steps
     make_env = None
     if isinstance(env, str):
         values["env"] = env
-    else:
+    elif env is not None:
         make_env = _factory(env)
-        probe = getattr(env, "id", None) or type(env).__name__
-        values.setdefault("env", str(probe))
-    run_dir = _posa.train(values, make_env, os.fspath(out) if out else "", overwrite,
-                          os.fspath(resume) if resume else "", progress)
+        if not resume:
+            values.setdefault("env", _env_name(env))
+    try:
+        run_dir = _posa.train(values, make_env, os.fspath(out) if out else "", overwrite,
+                              os.fspath(resume) if resume else "", progress)
+    except ValueError as e:
+        if resume and make_env is None and str(e).startswith("unknown environment"):
+            raise ValueError(f"{e}; a run of a Python environment resumes with it given again: "
+                             "posa.train(resume=DIR, env=<the object, its class or a factory>)"
+                             ) from None
+        raise
     return Run(run_dir)

@@ -14,19 +14,29 @@
 #include "posa/algo/saved_policy.hpp"
 #include "posa/algo/task.hpp"
 #include "posa/core/rng.hpp"
+#include "python_env.hpp"
 
 namespace posa::python {
 namespace {
 
 class PyPolicy {
  public:
-  PyPolicy(const std::string& run_dir, std::uint64_t seed, bool best)
+  // `make_env`: a factory of the run's environment (a Python one), or
+  // None for a posa id. Acting needs no environment where the checkpoint
+  // holds the task's action bounds; evaluating and recording make one
+  // when first asked.
+  PyPolicy(const std::string& run_dir, std::uint64_t seed, bool best, const py::object& make_env)
       : saved_(with_value_errors([&] {
           const std::filesystem::path dir(run_dir);
           return best ? algo::read_best_policy(dir) : algo::read_policy(dir);
         })),
-        task_(with_value_errors([&] { return algo::make_task(saved_.spec); })),
-        noise_(seed, 0xA1) {}
+        make_env_(make_env.is_none() ? nullptr : python_env_factory(make_env)),
+        noise_(seed, 0xA1) {
+    if (saved_.action_low.size() == 0) {  // an older checkpoint: the task's bounds
+      saved_.action_low = task().action_low();
+      saved_.action_high = task().action_high();
+    }
+  }
 
   // obs: (obs_dim,) or (B, obs_dim); actions of the same leading shape.
   py::array_t<double> act(const py::handle& observations, bool deterministic) {
@@ -49,7 +59,7 @@ class PyPolicy {
 
   py::dict evaluate(int episodes, bool deterministic, std::uint64_t seed) {
     const algo::Evaluation e = with_value_errors(
-        [&] { return algo::evaluate_policy(saved_, *task_, episodes, deterministic, seed); });
+        [&] { return algo::evaluate_policy(saved_, task(), episodes, deterministic, seed); });
     return py::dict(py::arg("env") = saved_.spec.env, py::arg("episodes") = episodes,
                     py::arg("deterministic") = deterministic, py::arg("mean") = e.mean,
                     py::arg("std") = e.std, py::arg("min") = e.min, py::arg("max") = e.max,
@@ -62,8 +72,8 @@ class PyPolicy {
   py::dict record(const std::string& out, const algo::RecordSettings& settings) {
     const algo::Recording rec = with_value_errors([&] {
       const py::gil_scoped_release unlocked;
-      render::SceneRenderer renderer(*task_, settings.view);
-      return algo::record_video(saved_, *task_, settings, renderer, out);
+      render::SceneRenderer renderer(task(), settings.view);
+      return algo::record_video(saved_, task(), settings, renderer, out);
     });
     return summary(rec, out);
   }
@@ -74,8 +84,8 @@ class PyPolicy {
     std::vector<std::uint8_t> pixels;
     const algo::Recording rec = with_value_errors([&] {
       const py::gil_scoped_release unlocked;
-      render::SceneRenderer renderer(*task_, settings.view);
-      return algo::record_policy(saved_, *task_, settings, renderer, [&](const render::Frame& f) {
+      render::SceneRenderer renderer(task(), settings.view);
+      return algo::record_policy(saved_, task(), settings, renderer, [&](const render::Frame& f) {
         pixels.insert(pixels.end(), f.rgb.begin(), f.rgb.end());
       });
     });
@@ -97,8 +107,8 @@ class PyPolicy {
     const Index m = action_.rows(), batch = action_.cols();
     py::array_t<double> out = single ? py::array_t<double>(m) : py::array_t<double>({batch, m});
     double* data = out.mutable_data();
-    const VectorD& lo = task_->action_low();
-    const VectorD& hi = task_->action_high();
+    const VectorD& lo = saved_.action_low;
+    const VectorD& hi = saved_.action_high;
     for (Index b = 0; b < batch; ++b)
       for (Index j = 0; j < m; ++j)
         data[b * m + j] = std::clamp(static_cast<double>(action_(j, b)), lo[j], hi[j]);
@@ -118,7 +128,27 @@ class PyPolicy {
                     py::arg("lengths") = lengths);
   }
 
+  // The run's task, made on first use: by the factory given, else from
+  // the run's id (a ValueError that says to pass env= when posa cannot
+  // make it).
+  env::Env& task() {
+    if (task_) return *task_;
+    const py::gil_scoped_acquire gil;  // a Python factory needs it (callers may have released it)
+    task_ = with_value_errors([&] {
+      if (make_env_) return make_env_();
+      try {
+        return algo::make_task(saved_.spec);
+      } catch (const Error& e) {
+        throw Error(std::string(e.what()) +
+                    "; for a run of a Python environment pass it again: "
+                    "posa.load(DIR, env=<the object, its class or a factory>)");
+      }
+    });
+    return *task_;
+  }
+
   algo::SavedPolicy saved_;
+  env::EnvFactory make_env_;
   std::unique_ptr<env::Env> task_;
   Rng noise_;
   policy::GaussianPolicy::Workspace ws_;
@@ -149,8 +179,9 @@ void bind_policy(py::module_& m) {
       [](std::uint64_t seed, int episodes) { return algo::evaluation_seeds(seed, episodes); },
       py::arg("seed"), py::arg("episodes"), "The reset seeds of posa eval's episodes for --seed.");
   py::class_<PyPolicy>(m, "Policy", "The policy of a run's checkpoint (see posa.load).")
-      .def(py::init<const std::string&, std::uint64_t, bool>(), py::arg("run_dir"),
-           py::arg("seed") = 0, py::arg("best") = false)
+      .def(py::init<const std::string&, std::uint64_t, bool, const py::object&>(),
+           py::arg("run_dir"), py::arg("seed") = 0, py::arg("best") = false,
+           py::arg("make_env") = py::none())
       .def("act", &PyPolicy::act, py::arg("obs"), py::arg("deterministic") = true)
       .def("evaluate", &PyPolicy::evaluate, py::arg("episodes") = 10,
            py::arg("deterministic") = false, py::arg("seed") = 12345)

@@ -81,7 +81,26 @@ env::StepResult PythonEnv::step(std::span<const double> action, std::span<double
                 ": step() must return (obs, reward, terminated, truncated, info)");
   copy_observation(r[0], obs);
   ++steps_;
-  return {r[1].cast<double>(), r[2].cast<bool>(), r[3].cast<bool>()};
+  return {number_of(r[1], "reward"), flag_of(r[2], "terminated"), flag_of(r[3], "truncated")};
+}
+
+double PythonEnv::number_of(const py::handle& value, const char* what) const {
+  // Python's and numpy's numbers; not text, which float() would parse.
+  if (!py::isinstance<py::str>(value) && !py::isinstance<py::bytes>(value)) {
+    const double v = PyFloat_AsDouble(value.ptr());
+    if (!(v == -1.0 && PyErr_Occurred() != nullptr)) return v;
+    PyErr_Clear();
+  }
+  throw Error("Python environment " + id_ + ": step() returned a " + what + " of type " +
+              std::string(py::str(value.get_type().attr("__name__"))) + ", expected a number");
+}
+
+bool PythonEnv::flag_of(const py::handle& value, const char* what) const {
+  if (py::isinstance<py::bool_>(value) || py::isinstance<py::int_>(value) ||
+      py::hasattr(value, "dtype"))  // numpy.bool_ and 0-d arrays
+    return py::bool_(py::reinterpret_borrow<py::object>(value));
+  throw Error("Python environment " + id_ + ": step() returned " + what + " of type " +
+              std::string(py::str(value.get_type().attr("__name__"))) + ", expected a bool");
 }
 
 void PythonEnv::save_state(io::ByteWriter& out) const {

@@ -32,6 +32,10 @@ class PythonEnv final : public env::Env {
 
  private:
   void copy_observation(const py::handle& value, std::span<double> obs) const;
+  // step()'s reward as a number and its flags as bools; an Error naming
+  // the value's type otherwise (not pybind11's cast error).
+  double number_of(const py::handle& value, const char* what) const;
+  bool flag_of(const py::handle& value, const char* what) const;
 
   py::object env_;
   std::string id_;

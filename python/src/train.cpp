@@ -7,6 +7,7 @@
 #include <pybind11/stl.h>
 
 #include <optional>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -39,9 +40,27 @@ algo::RunSpec spec_from(const py::dict& settings) {
   return spec;
 }
 
-std::unique_ptr<algo::Trainer> make_trainer(const algo::RunSpec& spec, const std::string& resume,
+// The names of the settings `settings` sets, as the table spells them.
+std::set<std::string> given_names(const py::dict& settings) {
+  std::set<std::string> given;
+  for (const auto& item : settings)
+    given.insert(std::string(algo::find_setting(std::string(py::str(item.first)))->name));
+  return given;
+}
+
+// A fresh run of `spec`, or the run in `resume` changed by the settings
+// the caller gave (`given`), as posa train --resume changes it: steps,
+// threads and the checkpoint settings may change, any other must be the
+// run's own (a ValueError naming the keyword otherwise).
+std::unique_ptr<algo::Trainer> make_trainer(const algo::RunSpec& spec,
+                                            const std::set<std::string>& given,
+                                            const std::string& resume,
                                             const env::EnvFactory& factory) {
-  if (!resume.empty()) return algo::resume_trainer(resume, dist::single_process(), factory);
+  if (!resume.empty())
+    return algo::resume_trainer(resume, dist::single_process(), factory,
+                                algo::resume_changes(spec, given, [](const algo::Setting& s) {
+                                  return std::string(s.name);
+                                }));
   return factory ? std::make_unique<algo::Trainer>(spec, factory)
                  : std::make_unique<algo::Trainer>(spec);
 }
@@ -108,11 +127,16 @@ bool run(algo::Trainer& trainer, algo::RunDirectory& dir, const py::object& prog
 std::string train(const py::dict& settings, const py::object& make_env, const std::string& out,
                   bool overwrite, const std::string& resume, const py::object& progress) {
   const algo::RunSpec spec = spec_from(settings);
+  const std::set<std::string> given = given_names(settings);
+  if (!resume.empty() && (!out.empty() || overwrite))
+    throw py::value_error(std::string(out.empty() ? "overwrite" : "out") +
+                          " cannot be used with resume: a resumed run continues in its own "
+                          "directory");
   const env::EnvFactory factory = make_env.is_none() ? nullptr : python_env_factory(make_env);
   std::unique_ptr<algo::Trainer> trainer;
   {
     const py::gil_scoped_release unlocked;  // the factory takes the GIL itself
-    trainer = with_value_errors([&] { return make_trainer(spec, resume, factory); });
+    trainer = with_value_errors([&] { return make_trainer(spec, given, resume, factory); });
   }
   const std::filesystem::path dir = !resume.empty() ? std::filesystem::path(resume)
                                     : out.empty()   ? algo::default_run_dir(trainer->spec())
@@ -138,6 +162,8 @@ std::string train(const py::dict& settings, const py::object& make_env, const st
     const py::gil_scoped_release unlocked;  // a Python factory takes the GIL itself
     evaluator.emplace(trainer->spec(), factory ? factory : algo::task_factory(trainer->spec()),
                       &run_dir, resume_after);
+    // The evaluation a crash cut off, as posa train --resume does it.
+    if (resume_after >= 0) with_value_errors([&] { evaluator->finish_cut_off(*trainer); });
   }
   if (run(*trainer, run_dir, progress, evaluator ? &*evaluator : nullptr,
           recorder ? &*recorder : nullptr)) {

@@ -27,8 +27,9 @@ class PyVecEnv {
       : factory_(with_value_errors([&] { return env::env_factory(id, task_options(options)); })),
         num_envs_(num_envs),
         threads_(threads) {
-    if (num_envs < 1)
-      throw py::value_error("num_envs must be at least 1, got " + std::to_string(num_envs));
+    if (num_envs < 1 || num_envs > env::kMaxEnvs)
+      throw py::value_error("num_envs must be 1.." + std::to_string(env::kMaxEnvs) + ", got " +
+                            std::to_string(num_envs) + " (each environment holds its own task)");
     if (threads < 1)
       throw py::value_error("threads must be at least 1, got " + std::to_string(threads));
     make(seed);

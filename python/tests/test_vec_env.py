@@ -65,7 +65,7 @@ def test_errors():
         vec.step(np.array([[0, 0, 0], [0, np.nan, 0]]))
     with pytest.raises(ValueError, match="'next-step' is not offered"):
         posa.make_vec("Hopper-v4", 2, autoreset_mode="next-step")
-    with pytest.raises(ValueError, match="num_envs must be at least 1"):
+    with pytest.raises(ValueError, match=r"num_envs must be 1\.\.4096, got 0"):
         posa.make_vec("Hopper-v4", 0)
     vec.close()
     with pytest.raises(ValueError, match="closed"):
