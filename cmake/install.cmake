@@ -14,11 +14,14 @@ install(FILES ${PROJECT_BINARY_DIR}/generated/posa/version.hpp
 install(DIRECTORY ${PROJECT_SOURCE_DIR}/models/ DESTINATION ${CMAKE_INSTALL_DATADIR}/posa/models)
 install(EXPORT posaTargets NAMESPACE posa:: DESTINATION ${POSA_CMAKE_DIR})
 
+set(POSA_MODELS_INSTALL_DIR ${CMAKE_INSTALL_DATADIR}/posa/models)
 configure_package_config_file(${PROJECT_SOURCE_DIR}/cmake/posaConfig.cmake.in
-                              ${PROJECT_BINARY_DIR}/posaConfig.cmake INSTALL_DESTINATION ${POSA_CMAKE_DIR})
+                              ${PROJECT_BINARY_DIR}/posaConfig.cmake INSTALL_DESTINATION ${POSA_CMAKE_DIR}
+                              PATH_VARS POSA_MODELS_INSTALL_DIR)
 write_basic_package_version_file(${PROJECT_BINARY_DIR}/posaConfigVersion.cmake
                                  COMPATIBILITY SameMinorVersion)
 install(FILES ${PROJECT_BINARY_DIR}/posaConfig.cmake ${PROJECT_BINARY_DIR}/posaConfigVersion.cmake
+              ${PROJECT_SOURCE_DIR}/cmake/posa_package_models.cpp
         DESTINATION ${POSA_CMAKE_DIR})
 
 # A Debian package that depends on Debian's packages of what posa's

@@ -37,6 +37,35 @@ cmake --build "$work/example" -j "$(nproc)" > "$work/example-build.log" ||
   { cat "$work/example-build.log"; exit 1; }
 "$work/example/train_reacher" 3
 
+step "a program of one's own makes posa's MuJoCo tasks from the moved prefix"
+mkdir -p "$work/consumer"
+cat > "$work/consumer/CMakeLists.txt" <<'CMAKE'
+cmake_minimum_required(VERSION 3.25)
+project(posa_consumer LANGUAGES CXX)
+set(CMAKE_CXX_STANDARD 20)
+find_package(posa CONFIG REQUIRED)
+add_executable(make_hopper main.cpp)
+target_link_libraries(make_hopper PRIVATE posa::posa)
+CMAKE
+cat > "$work/consumer/main.cpp" <<'CPP'
+#include <cstdio>
+#include <vector>
+#include "posa/env/mujoco/mujoco_env.hpp"
+#include "posa/env/registry.hpp"
+int main() {
+  auto env = posa::env::make_env("Hopper-v4");
+  std::vector<double> obs(static_cast<size_t>(env->obs_dim()));
+  env->reset(1, obs);
+  std::printf("%s\n", posa::env::model_dir().c_str());
+}
+CPP
+cmake -S "$work/consumer" -B "$work/consumer/build" -DCMAKE_PREFIX_PATH="$prefix" \
+  > "$work/consumer-configure.log" || { cat "$work/consumer-configure.log"; exit 1; }
+cmake --build "$work/consumer/build" > "$work/consumer-build.log" ||
+  { cat "$work/consumer-build.log"; exit 1; }
+[ "$("$work/consumer/build/make_hopper")" == "$prefix/share/posa/models" ] ||
+  { echo "test-install: a program linking the installed posa does not find its models"; exit 1; }
+
 plugin="$work/example/libreacher_plugin.so"
 step "the example's plugin in the installed posa"
 "$posa" check-env TwoLinkReacher-v0 --env-plugin "$plugin"

@@ -11,6 +11,21 @@
 
 namespace posa::env {
 
+namespace {
+
+// Set once, before main, by the program's own copy of the installed
+// package's posa_package_models.cpp; empty otherwise.
+std::string& package_model_dir() {
+  static std::string dir;
+  return dir;
+}
+
+}  // namespace
+
+void set_package_model_dir(const char* dir) {
+  package_model_dir() = dir;
+}
+
 std::string model_dir() {
   if (const char* dir = std::getenv("POSA_MODEL_DIR"); dir != nullptr && *dir != '\0') return dir;
   std::error_code ec;
@@ -20,6 +35,7 @@ std::string model_dir() {
         (exe.parent_path() / POSA_MODEL_DIR_FROM_BIN).lexically_normal();
     if (std::filesystem::is_directory(beside, ec)) return beside.string();
   }
+  if (!package_model_dir().empty()) return package_model_dir();
   return POSA_INSTALLED_MODEL_DIR;
 }
 

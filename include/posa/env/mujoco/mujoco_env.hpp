@@ -17,9 +17,16 @@ namespace posa::env {
 // The directory holding posa's MJCF files: $POSA_MODEL_DIR if set, else
 // share/posa/models beside the running executable's bin/ directory (where
 // the build tree and an installed posa both have them; a relocated
-// installation still finds its own), else the installation's directory
-// (for programs of a user's own that link posa).
+// installation still finds its own), else, for a program of a user's own
+// that links an installed posa, that installation's (the package's
+// posa_package_models.cpp, compiled into the program, tells it where its
+// prefix is, however it was chosen: cmake --install --prefix, a moved
+// prefix, the .deb), else the directory the build was configured to
+// install to.
 std::string model_dir();
+// For posa_package_models.cpp: the models of the installation a program
+// was built against.
+void set_package_model_dir(const char* dir);
 // Loads (once per path and process) and returns a compiled model; an Error
 // carrying MuJoCo's message (on one line) if the file cannot be loaded.
 std::shared_ptr<const mjModel> load_model(const std::string& path);
