@@ -1,7 +1,10 @@
 #!/usr/bin/env python3
 """A markdown table of `posa variance --decompose --json` outputs, one row
 per file: the task, the policy's steps, ppo's per-sample total trace and
-its split into state, action and trajectory shares, and each other
+its split into state, action and trajectory shares, the share of it an
+oracle state baseline (an exact value network) removes, the share the
+oracle per-block baseline of each partition removes beyond it, each
+preset's share of its partition's ceiling, and each other
 preset's total (and action term) as a ratio to ppo's, with the 95%
 bootstrap intervals the command reports.
 
@@ -35,7 +38,15 @@ def main():
             if name != "ppo" and name not in others:
                 others.append(name)
         rows.append((report, by_name))
-    head = ["task", "steps", "S x A x T", "ppo total", "state %", "action %", "trajectory %"]
+    oracles = []
+    for report, _ in rows:
+        for o in report.get("oracle_blocks", []):
+            if o["name"] not in oracles:
+                oracles.append(o["name"])
+    head = ["task", "steps", "S x A x T", "ppo total", "state %", "action %", "trajectory %",
+            "exact V removes %"]
+    head += [f"oracle {n} beyond V %" for n in oracles]
+    head += [f"{n} reaches % of its ceiling" for n in others]
     head += [f"{n} total / ppo" for n in others]
     head += [f"{n} action / ppo" for n in others]
     print("| " + " | ".join(head) + " |")
@@ -50,7 +61,15 @@ def main():
             interval(ppo["state_share"], 0, True),
             interval(ppo["action_share"], 0, True),
             interval(ppo["trajectory_share"], 0, True),
+            interval(ppo.get("oracle_v", {}).get("removed_share"), 0, True),
         ]
+        by_oracle = {o["name"]: o for o in report.get("oracle_blocks", [])}
+        for n in oracles:
+            cells.append(interval(by_oracle[n]["beyond_v_share"], 0, True) if n in by_oracle
+                         else "-")
+        for n in others:
+            reached = by_name.get(n, {}).get("ceiling_reached")
+            cells.append(interval(reached, 0, True) if reached else "-")
         for key in ("total_ratio_to_ppo", "action_ratio_to_ppo"):
             for n in others:
                 cells.append(interval(by_name[n][key], 3) if n in by_name else "-")

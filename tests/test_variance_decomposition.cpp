@@ -129,11 +129,15 @@ struct DirectVariance {
   double value = 0.0, se = 0.0;
 };
 
+// With `oracle_v`, each sample's advantage has the exact E[Ahat | s]
+// subtracted (gamma 0: (E[r | s] - V(s) - mean) / std, E[r | s] in closed
+// form), the oracle state baseline computed independently.
 DirectVariance direct_variance(const algo::DecompositionSubject& subject, double adv_mean,
-                               double adv_std, int samples) {
+                               double adv_std, int samples, bool oracle_v = false) {
   const env::QuadraticTask task(env::parse_quadratic(kQuadratic, {}));
   const algo::TrainState& st = subject.trainer->state();
   const policy::GaussianPolicy& pi = st.policy;
+  const estimator::PolicyD pol = estimator::to_double(pi);
   Rng rng(21, 2);
   const Index m = task.m();
   Matrix obs(m, 1), act, xi, logp, adv(1, 1);
@@ -152,7 +156,14 @@ DirectVariance direct_variance(const algo::DecompositionSubject& subject, double
     pi.sample(obs, rng, act, xi, ws);
     a = act.col(0).cast<double>().cwiseMax(-task.spec().bound).cwiseMin(task.spec().bound);
     const double v = st.value.net.forward(st.value.params.data(), obs, vc)(0, 0);
-    adv(0, 0) = static_cast<Scalar>((task.reward(s, a) - v - adv_mean) / (adv_std + 1e-8));
+    double baseline = 0.0;
+    if (oracle_v) {
+      const MatrixD state = s;
+      baseline = (estimator::quadratic_objective(task, pol, state, state) - v - adv_mean) /
+                 (adv_std + 1e-8);
+    }
+    adv(0, 0) =
+        static_cast<Scalar>((task.reward(s, a) - v - adv_mean) / (adv_std + 1e-8) - baseline);
     pi.log_prob_blocks(obs, act, logp, ws);
     grad.setZero();
     estimator::policy_gradient(pi, {.obs = &obs, .act = &act, .logp_old = &logp, .adv = &adv}, 0.2,
@@ -186,6 +197,144 @@ TEST(VarianceDecomposition, QuadraticTermsAddUpToTheDirectVariance) {
   const DecompositionReport w = algo::decompose_variance(subject, wrong);
   EXPECT_GT(std::abs(w.estimators[0].total.value - direct.value), 4 * se)
       << "uncorrected " << w.estimators[0].total.value << " direct " << direct.value;
+}
+
+// The oracle state baseline's terms, from the nested samples' U-statistics,
+// against single samples whose advantage has the exact E[Ahat | s] taken
+// off: the same total within the intervals, and less than ppo's own.
+TEST(VarianceDecomposition, QuadraticOracleStateBaselineMatchesTheDirectVariance) {
+  const auto subject = quadratic_subject();
+  DecompositionConfig config = quadratic_config();
+  config.states = 4000;
+  config.actions = 4;
+  const DecompositionReport r = algo::decompose_variance(subject, config);
+  const DecomposedEstimator& ppo = r.estimators[0];
+  const DirectVariance direct = direct_variance(subject, r.adv_mean, r.adv_std, 100000, true);
+  const double se = std::hypot(standard_error(ppo.oracle_v_total), direct.se);
+  EXPECT_LT(std::abs(ppo.oracle_v_total.value - direct.value), 4 * se)
+      << "decomposed " << ppo.oracle_v_total.value << " direct " << direct.value << " se " << se;
+  EXPECT_NEAR(ppo.oracle_v_total.value,
+              ppo.state.value + ppo.oracle_v_action.value + ppo.trajectory.value,
+              1e-9 * ppo.total.value);
+  EXPECT_LT(ppo.oracle_v_total.value, ppo.total.value);
+  EXPECT_GT(ppo.oracle_v_removed_share.value, 0.0);
+  // The direct variance with the baseline is below the one without: the
+  // check can tell them apart.
+  const DirectVariance plain = direct_variance(subject, r.adv_mean, r.adv_std, 100000);
+  EXPECT_GT(plain.value - direct.value, 4 * std::hypot(plain.se, direct.se));
+  // Two actions per state cannot make it: NaN, said so.
+  config.actions = 2;
+  config.states = 50;
+  EXPECT_TRUE(
+      std::isnan(algo::decompose_variance(subject, config).estimators[0].oracle_v_action.value));
+}
+
+// tr Var of single samples of the oracle per-block estimator drawn directly:
+// sum_k u_k (Ahat - b_k) under partition `part`, with b_k = E_{a_k}[Ahat]
+// in closed form at discount 0 (block k of the action at its mean, and
+// -tr(H_kk Sigma_kk) / m for its spread).
+DirectVariance direct_block_variance(const algo::DecompositionSubject& subject, double adv_mean,
+                                     double adv_std, int samples, const Partition& part) {
+  const env::QuadraticTask task(env::parse_quadratic(kQuadratic, {}));
+  const algo::TrainState& st = subject.trainer->state();
+  policy::GaussianPolicy pi = st.policy;
+  pi.set_partition(part);
+  const MatrixD l = estimator::to_double(pi).factor();
+  const MatrixD sigma = l * l.transpose();
+  const Index m = task.m(), k_blocks = part.num_blocks();
+  Rng rng(31, 3);
+  Matrix obs(m, 1), act, xi, logp, adv(k_blocks, 1);
+  VectorD s(m), a(m), centred(m);
+  policy::GaussianPolicy::Workspace ws;
+  estimator::PolicyGradientWorkspace pws;
+  nn::Mlp::Cache vc;
+  Vector grad(pi.num_params());
+  VectorD g(pi.num_params()), previous(pi.num_params());
+  std::vector<double> halves;
+  const auto scaled = [&](double r, double v) { return (r - v - adv_mean) / (adv_std + 1e-8); };
+  for (int n = 0; n < samples; ++n) {
+    for (Index d = 0; d < m; ++d) s(d) = rng.normal();
+    obs = s.cast<Scalar>();
+    pi.sample(obs, rng, act, xi, ws);
+    const VectorD mu = ws.mean.col(0).cast<double>();
+    a = act.col(0).cast<double>().cwiseMax(-task.spec().bound).cwiseMin(task.spec().bound);
+    const double v = st.value.net.forward(st.value.params.data(), obs, vc)(0, 0);
+    const double ahat = scaled(task.reward(s, a), v);
+    for (Index k = 0; k < k_blocks; ++k) {
+      centred = a;
+      double spread = 0.0;
+      for (const int d : part.blocks()[static_cast<size_t>(k)]) {
+        centred(d) = mu(d);
+        for (const int e : part.blocks()[static_cast<size_t>(k)])
+          spread += task.hessian()(d, e) * sigma(e, d);
+      }
+      const double b = scaled(task.reward(s, centred) - spread / static_cast<double>(m), v);
+      adv(k, 0) = static_cast<Scalar>(ahat - b);
+    }
+    pi.log_prob_blocks(obs, act, logp, ws);
+    grad.setZero();
+    estimator::policy_gradient(pi, {.obs = &obs, .act = &act, .logp_old = &logp, .adv = &adv}, 0.2,
+                               Scalar(1), Scalar(0), pws, grad.data());
+    g = -grad.cast<double>();
+    if (n % 2 == 1) halves.push_back((g - previous).squaredNorm() / 2);
+    std::swap(g, previous);
+  }
+  const Eigen::Map<const VectorD> h(halves.data(), static_cast<Index>(halves.size()));
+  const double n = static_cast<double>(h.size());
+  const double sd = std::sqrt((h.array() - h.mean()).square().sum() / (n - 1.0));
+  return {h.mean(), sd / std::sqrt(n)};
+}
+
+// The oracle per-block baselines from continuations that redraw one
+// block, against single samples with b_k in closed form: the true
+// partition, K = m with every block redrawn and with 2 of the 6 sampled,
+// and K = 1, which is the oracle state baseline again.
+TEST(VarianceDecomposition, QuadraticOraclePerBlockBaselinesMatchTheDirectVariance) {
+  const auto subject = quadratic_subject();
+  DecompositionConfig config = quadratic_config();
+  config.estimators = {Preset::kPpo, Preset::kAdfb};
+  config.states = 3000;
+  config.actions = 4;
+  config.oracle_blocks = 6;
+  const DecompositionReport r = algo::decompose_variance(subject, config);
+  ASSERT_EQ(r.oracle_blocks.size(), 3u);  // K = 1 (ppo), K = m (adfb), true
+  const Partition truth = env::make_env(kQuadratic)->true_partition().value();
+  const auto check = [&](const algo::OracleBlockBaseline& b, const Partition& part,
+                         const std::string& what) {
+    EXPECT_EQ(b.partition, part.to_string()) << what;
+    const DirectVariance direct =
+        direct_block_variance(subject, r.adv_mean, r.adv_std, 60000, part);
+    const double se = std::hypot(standard_error(b.total), direct.se);
+    EXPECT_LT(std::abs(b.total.value - direct.value), 4 * se)
+        << what << ": decomposed " << b.total.value << " direct " << direct.value << " se " << se;
+    return direct.value;
+  };
+  const double one = check(r.oracle_blocks[0], Partition::single_block(6), "K=1");
+  const double dims = check(r.oracle_blocks[1], Partition::singletons(6), "K=m");
+  check(r.oracle_blocks[2], truth, "true");
+  EXPECT_EQ(r.oracle_blocks[2].name, "true");
+  // K = 1 is the oracle state baseline, estimated two ways.
+  const DecomposedEstimator& ppo = r.estimators[0];
+  EXPECT_LT(
+      std::abs(r.oracle_blocks[0].total.value - ppo.oracle_v_total.value),
+      4 * std::hypot(standard_error(r.oracle_blocks[0].total), standard_error(ppo.oracle_v_total)));
+  // The check tells the partitions apart, and adfb reaches a share of its own.
+  EXPECT_GT(one - dims, 0.2 * one);
+  EXPECT_EQ(r.estimators[1].oracle, 1);
+  EXPECT_GT(r.estimators[1].ceiling_reached.value, 0.0);
+  // Sampled blocks: 2 of 6 per action, weighted 3: unbiased still.
+  config.oracle_blocks = 2;
+  config.estimators = {Preset::kPpo, Preset::kAdfb};
+  const DecompositionReport sampled = algo::decompose_variance(subject, config);
+  EXPECT_EQ(sampled.oracle_blocks[1].sampled, 2);
+  check(sampled.oracle_blocks[1], Partition::singletons(6), "K=m, 2 of 6 sampled");
+  // None asked for: none measured, and no steps spent on them.
+  config.oracle_blocks = 0;
+  config.states = 20;
+  const DecompositionReport none = algo::decompose_variance(subject, config);
+  EXPECT_TRUE(none.oracle_blocks.empty());
+  EXPECT_EQ(none.oracle_env_steps, 0);
+  EXPECT_EQ(none.estimators[1].oracle, -1);
 }
 
 // ---- Hopper-v4 --------------------------------------------------------------

@@ -45,6 +45,7 @@ struct VarianceOptions {
   int horizon = 0;
   int threads = 2;
   int bootstrap = 1000;
+  int oracle_blocks = algo::DecompositionConfig{}.oracle_blocks;
   std::optional<bool> shrink_blocks;
   // Which flags were given (the two modes take different ones).
   std::vector<std::string> given;
@@ -54,8 +55,8 @@ struct VarianceOptions {
 const std::vector<std::string> kBiasOnly{"--critic", "--critic-action-units", "--repeats",
                                          "--batch"};
 const std::vector<std::string> kDecomposeOnly{
-    "--states",    "--actions", "--continuations",       "--horizon",
-    "--bootstrap", "--threads", "--critic-shrink-blocks"};
+    "--states",    "--actions", "--continuations",        "--horizon",
+    "--bootstrap", "--threads", "--critic-shrink-blocks", "--oracle-blocks"};
 
 void check_mode_flags(const VarianceOptions& opt) {
   const auto& wrong = opt.decompose ? kBiasOnly : kDecomposeOnly;
@@ -145,9 +146,27 @@ void print_decomposition_json(const algo::DecompositionReport& r) {
     x["trajectory_share"] = interval_json(e.trajectory_share);
     x["total_ratio_to_ppo"] = interval_json(e.total_ratio_to_ppo);
     x["action_ratio_to_ppo"] = interval_json(e.action_ratio_to_ppo);
+    x["oracle_v"] = {{"action", interval_json(e.oracle_v_action)},
+                     {"total", interval_json(e.oracle_v_total)},
+                     {"removed_share", interval_json(e.oracle_v_removed_share)}};
+    if (e.oracle >= 0) {
+      x["oracle_blocks"] = e.oracle;
+      x["ceiling_reached"] = interval_json(e.ceiling_reached);
+    }
     x["batch_total"] = e.batch_total;
     j["estimators"].push_back(x);
   }
+  j["oracle_env_steps"] = r.oracle_env_steps;
+  j["oracle_blocks"] = nlohmann::json::array();
+  for (const auto& b : r.oracle_blocks)
+    j["oracle_blocks"].push_back({{"name", b.name},
+                                  {"partition", b.partition},
+                                  {"blocks", b.blocks},
+                                  {"sampled", b.sampled},
+                                  {"action", interval_json(b.action)},
+                                  {"total", interval_json(b.total)},
+                                  {"removed_share", interval_json(b.removed_share)},
+                                  {"beyond_v_share", interval_json(b.beyond_v_share)}});
   std::printf("%s\n", j.dump(2).c_str());
 }
 
@@ -161,6 +180,27 @@ std::string with_interval(const algo::Interval& v, const char* format) {
 
 std::string percent(const algo::Interval& v) {
   return with_interval({100 * v.value, 100 * v.lo, 100 * v.hi}, "%.0f");
+}
+
+// The oracle per-block baselines and how much of each ceiling the presets'
+// fitted baselines reach.
+void print_oracle_blocks(const algo::DecompositionReport& r) {
+  if (r.oracle_blocks.empty()) return;
+  std::printf(
+      "\nwith the oracle per-block baseline (b_k = E_ak[Q], from continuations redrawing block k; "
+      "%ld environment steps):\n",
+      r.oracle_env_steps);
+  std::printf("%-6s %3s %7s %-30s %-15s %-15s %s\n", "oracle", "K", "sampled", "total", "removed %",
+              "beyond V %", "partition");
+  for (const auto& b : r.oracle_blocks)
+    std::printf("%-6s %3d %7d %-30s %-15s %-15s %s\n", b.name.c_str(), b.blocks, b.sampled,
+                with_interval(b.total, "%.4g").c_str(), percent(b.removed_share).c_str(),
+                percent(b.beyond_v_share).c_str(), b.partition.c_str());
+  for (const auto& e : r.estimators)
+    if (e.oracle >= 0)
+      std::printf("%s reaches %s %% of the ceiling of its partition (oracle %s)\n", e.name.c_str(),
+                  percent(e.ceiling_reached).c_str(),
+                  r.oracle_blocks[static_cast<size_t>(e.oracle)].name.c_str());
 }
 
 void print_decomposition_table(const algo::DecompositionReport& r) {
@@ -201,6 +241,16 @@ void print_decomposition_table(const algo::DecompositionReport& r) {
       "\nbatch: the total / %ld (the run's batch), the variance of one batch's mean gradient if "
       "its samples were independent\n",
       r.batch_size);
+  std::printf(
+      "\nwith the oracle state baseline (an exact value network, V(s) = E[A | s] from the other "
+      "actions at each state):\n");
+  std::printf("%-6s %-30s %-30s %-15s\n", "name", "action", "total", "removed %");
+  for (const auto& e : r.estimators)
+    std::printf("%-6s %-30s %-30s %-15s\n", e.name.c_str(),
+                with_interval(e.oracle_v_action, "%.4g").c_str(),
+                with_interval(e.oracle_v_total, "%.4g").c_str(),
+                percent(e.oracle_v_removed_share).c_str());
+  print_oracle_blocks(r);
   for (const auto& e : r.estimators)
     std::printf("%s partition (%s): %s\n", e.name.c_str(), e.partition_source.c_str(),
                 e.partition.c_str());
@@ -221,6 +271,7 @@ int run_decomposition(const VarianceOptions& opt) {
   c.reference_steps = opt.fit_samples;
   c.fit_epochs = opt.fit_epochs;
   c.shrink_blocks = opt.shrink_blocks;
+  c.oracle_blocks = opt.oracle_blocks;
   const algo::DecompositionSubject subject = decomposition_subject(opt);
   const algo::DecompositionReport rep = algo::decompose_variance(subject, c);
   if (opt.json) {
@@ -382,6 +433,11 @@ void register_variance(CLI::App& app) {
       ->capture_default_str();
   sub->add_option("--threads", opt->threads, "--decompose: threads")
       ->check(CLI::Range(1, 256))
+      ->capture_default_str();
+  sub->add_option("--oracle-blocks", opt->oracle_blocks,
+                  "--decompose: most blocks redrawn per action for the oracle per-block "
+                  "baselines (2 continuations each; 0: none)")
+      ->check(CLI::Range(0, 100000))
       ->capture_default_str();
   sub->add_flag("--json", opt->json, "Print JSON");
   add_command(sub, [opt, sub] {

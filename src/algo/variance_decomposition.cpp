@@ -36,6 +36,13 @@ constexpr std::uint64_t kActionStream = 0xDC04ULL << 40;
 constexpr std::uint64_t kContinuationStream = 0xDC05ULL << 40;
 constexpr std::uint64_t kFitStream = 0xDC06ULL << 40;
 constexpr std::uint64_t kBootstrapStream = 0xDC07ULL << 40;
+// The oracle per-block baselines: the redrawn blocks' actions, their
+// continuations and which blocks are drawn, per state (<< 20) and oracle
+// partition (<< 16).
+constexpr std::uint64_t kOracleActionStream = 0xDC08ULL << 40;
+constexpr std::uint64_t kOracleContinuationStream = 0xDC09ULL << 40;
+constexpr std::uint64_t kOraclePickStream = 0xDC0AULL << 40;
+constexpr int kMaxOraclePartitions = 16;
 constexpr int kReferenceRollouts = 8;
 constexpr double kAdvEpsilon = 1e-8;     // as training's advantage normalisation
 constexpr double kRewardEpsilon = 1e-8;  // as env::RewardScaler's default
@@ -98,6 +105,7 @@ struct Worker {
   Matrix obs1, act1, xi1;
   Matrix value1;  // [obs1; tau] (time_input)
   long env_steps = 0;
+  long oracle_env_steps = 0;  // of those, the oracle per-block baselines'
 };
 
 Worker make_worker(const Setup& s, int copies) {
@@ -449,7 +457,13 @@ PresetPlan plan_preset(estimator::Preset preset, const DecompositionSubject& sub
 struct StateResults {
   std::vector<double> trajectory;                  // S
   std::vector<std::vector<double>> action, noise;  // preset x S
-  std::vector<MatrixD> mean_grad;                  // preset: S x P
+  // The action term with the oracle state baseline added (oracle_action);
+  // NaN with fewer than 3 actions.
+  std::vector<std::vector<double>> action_oracle_v;  // preset x S
+  std::vector<MatrixD> mean_grad;                    // preset: S x P
+  // The action term of the oracle per-block baseline of each oracle
+  // partition (oracle_block_action).
+  std::vector<std::vector<double>> action_oracle_blocks;  // oracle partition x S
 };
 
 // The buffers of one state's measurement.
@@ -464,36 +478,46 @@ struct StateScratch {
   Matrix state_rep, value_batch;
   std::vector<Rng> noise;  // a stream per continuation
   VectorD adv, coef, v_prev, ahat;
+  Matrix first;                        // first actions of a batch of continuations
+  std::vector<std::uint64_t> streams;  // and their noise streams
+  // The oracle per-block baselines' redrawn actions and advantages.
+  Matrix oracle_act, oracle_xi;
+  policy::GaussianPolicy::Workspace oracle_ws;
+  VectorD oracle_adv;
   std::vector<std::uint8_t> alive, dones;
   VectorD a;
   Vector grad;
   policy::GaussianPolicy::Workspace actions_ws, batch_ws;  // A and A T columns
   nn::Mlp::Cache batch_value_cache;
   MatrixD u, w, gbar_j, e;
-  VectorD gbar, tmp;
+  VectorD gbar, tmp, h, c;  // h_j = |u_j|^2, c_j = w_j . u_j
   estimator::PolicyGradientWorkspace pg;
   estimator::BaselineWorkspace bws;
   policy::GaussianPolicy::Workspace lws;
 };
 
-// The raw GAE advantage of the first step of every continuation
-// (column c = j T + k) into sc.adv.
-void continue_from_state(const Setup& s, Worker& w, int i, StateScratch& sc) {
-  const int A = s.config.actions, T = s.config.continuations, n = A * T;
+// Continuations from the saved state of sc.saved: continuation c (of the
+// n = first.cols() <= the worker's copies) steps first with first.col(c),
+// then with the policy, its noise from stream `streams[c]`; the raw GAE
+// advantage of its first step into out(c).
+void continue_batch(const Setup& s, Worker& w, const Matrix& first,
+                    const std::vector<std::uint64_t>& streams, StateScratch& sc,
+                    Eigen::Ref<VectorD> out) {
+  const auto n = static_cast<int>(first.cols());
   const Index m = s.policy.act_dim();
+  sc.raw_batch.resize(s.policy.obs_dim(), n);
+  sc.xi_batch.resize(m, n);
   for (int c = 0; c < n; ++c) {
     io::ByteReader in(sc.saved, "saved state");
     w.copies[static_cast<size_t>(c)]->load_state(in);
-    sc.noise[static_cast<size_t>(c)] =
-        Rng(s.config.seed, kContinuationStream + (static_cast<std::uint64_t>(i) << 20) +
-                               static_cast<std::uint64_t>(c % T));
-    sc.act_batch.col(c) = sc.act.col(c / T);
+    sc.noise[static_cast<size_t>(c)] = Rng(s.config.seed, streams[static_cast<size_t>(c)]);
   }
+  sc.act_batch = first;
   const double v0 = value_of(s, w, w.obs1, sc.tau);
   sc.v_prev.setConstant(n, v0);
-  sc.adv.setZero(n);
+  out.setZero();
   sc.coef.setOnes(n);
-  std::fill(sc.alive.begin(), sc.alive.end(), std::uint8_t{1});
+  std::fill(sc.alive.begin(), sc.alive.begin() + n, std::uint8_t{1});
   for (int t = 0; t < s.horizon; ++t) {
     for (int c = 0; c < n; ++c) {
       if (sc.alive[static_cast<size_t>(c)] == 0) continue;
@@ -502,7 +526,7 @@ void continue_from_state(const Setup& s, Worker& w, int i, StateScratch& sc) {
           span_of(std::as_const(sc.a)),
           {sc.raw_batch.col(c).data(), static_cast<size_t>(sc.raw_batch.rows())});
       ++w.env_steps;
-      sc.adv(c) += sc.coef(c) * (s.reward(r.reward) - sc.v_prev(c));  // the rest after V(o_{t+1})
+      out(c) += sc.coef(c) * (s.reward(r.reward) - sc.v_prev(c));  // the rest after V(o_{t+1})
       sc.dones[static_cast<size_t>(c)] = terminal(s, r) ? 2 : (r.truncated ? 1 : 0);
     }
     w.observe(sc.raw_batch, sc.obs_batch);
@@ -518,7 +542,7 @@ void continue_from_state(const Setup& s, Worker& w, int i, StateScratch& sc) {
       const auto cc = static_cast<size_t>(c);
       if (sc.alive[cc] == 0) continue;
       const double vn = v(0, c);
-      if (sc.dones[cc] != 2) sc.adv(c) += sc.coef(c) * s.gamma * vn;
+      if (sc.dones[cc] != 2) out(c) += sc.coef(c) * s.gamma * vn;
       sc.coef(c) *= s.gamma * s.lambda;
       sc.v_prev(c) = vn;
       if (sc.dones[cc] != 0) sc.alive[cc] = 0;
@@ -532,6 +556,23 @@ void continue_from_state(const Setup& s, Worker& w, int i, StateScratch& sc) {
     sc.act_batch = sc.batch_ws.mean;
     s.policy.add_factor_times(sc.xi_batch, sc.act_batch, sc.batch_ws);
   }
+}
+
+// The raw GAE advantage of the first step of every continuation of state
+// i (column c = j T + k: action j, stream k, the stream shared by the
+// actions) into sc.adv.
+void continue_from_state(const Setup& s, Worker& w, int i, StateScratch& sc) {
+  const int A = s.config.actions, T = s.config.continuations, n = A * T;
+  sc.first.resize(s.policy.act_dim(), n);
+  sc.streams.resize(static_cast<size_t>(n));
+  for (int c = 0; c < n; ++c) {
+    sc.first.col(c) = sc.act.col(c / T);
+    sc.streams[static_cast<size_t>(c)] = kContinuationStream +
+                                         (static_cast<std::uint64_t>(i) << 20) +
+                                         static_cast<std::uint64_t>(c % T);
+  }
+  sc.adv.resize(n);
+  continue_batch(s, w, sc.first, sc.streams, sc, sc.adv);
 }
 
 // -grad of the surrogate for one sample (obs1, act1) under pi with per-block
@@ -560,10 +601,147 @@ void sample_gradient(const policy::GaussianPolicy& pi, const Setup& s, StateScra
   }
 }
 
+// ---- the oracle state baseline ---------------------------------------------
+//
+// A preset's sample g = u Ahat + w with V(s) = E[Ahat | s] subtracted
+// times the score, g - V u: the baseline of a value network that is exact
+// (in the measurement's advantage units). E[u | s] = 0, so the state and
+// trajectory terms do not change, and the action term becomes
+//   tr Var_a(X - V u) = tr Var_a(X) - 2 V E[h Q + c] + V^2 E[h],
+// X = E[g | s, a] = u Q + w, Q = E[Ahat | s, a], h = |u|^2, c = w . u.
+// Every product of expectations is estimated from samples that are
+// independent given s: other actions j' != j, and other continuation
+// streams k' != k (streams are shared across actions), so
+//   V E[h Q]  by  mean over j != j', k != k' of Ahat_j'k' h_j Ahat_jk,
+//   V E[c]    by  mean over j != j' of Qbar_j' c_j,
+//   V^2 E[h]  by  mean over distinct j, j', j'' and k' != k'' of
+//                 Ahat_j'k' Ahat_j''k'' h_j,
+// each unbiased (Tucker et al. 2018 measured this ceiling with Monte-Carlo
+// estimates of V). Needs A >= 3 and T >= 2.
+
+// The preset-independent parts for one state: V E[h Q] and V^2 E[h]
+// (`ahat`: T x A, column j action j's continuations; `h`: |u_j|^2).
+struct OracleStateParts {
+  double v_hq = std::nan(""), v2_h = std::nan("");
+};
+
+OracleStateParts oracle_state_parts(const Eigen::Ref<const MatrixD>& ahat, const VectorD& h) {
+  const Index T = ahat.rows(), A = ahat.cols();
+  OracleStateParts out;
+  if (A < 3 || T < 2) return out;
+  const double total = ahat.sum();
+  const VectorD stream_sum = ahat.rowwise().sum();  // over actions, per stream
+  const VectorD action_sum = ahat.colwise().sum().transpose();
+  double v_hq = 0.0;
+  for (Index j = 0; j < A; ++j)
+    for (Index k = 0; k < T; ++k) {
+      // Ahat summed over j' != j and k' != k.
+      const double others = total - action_sum[j] - stream_sum[k] + ahat(k, j);
+      v_hq += h[j] * ahat(k, j) * others;
+    }
+  out.v_hq = v_hq / static_cast<double>(A * (A - 1) * T * (T - 1));
+  double v2_h = 0.0;
+  for (Index j = 0; j < A; ++j)
+    for (Index j1 = 0; j1 < A; ++j1)
+      for (Index j2 = 0; j2 < A; ++j2) {
+        if (j1 == j || j2 == j || j1 == j2) continue;
+        // sum over k1 != k2 of Ahat_j1k1 Ahat_j2k2
+        const double cross = action_sum[j1] * action_sum[j2] - ahat.col(j1).dot(ahat.col(j2));
+        v2_h += h[j] * cross;
+      }
+  out.v2_h = v2_h / static_cast<double>(A * (A - 1) * (A - 2) * T * (T - 1));
+  return out;
+}
+
+// The action term with the oracle state baseline, from the preset's own
+// action term `action` and c_j = w_j . u_j (`c`).
+double oracle_state_action(double action, const OracleStateParts& parts,
+                           const Eigen::Ref<const MatrixD>& ahat, const VectorD& c) {
+  const Index A = ahat.cols();
+  if (std::isnan(parts.v_hq)) return std::nan("");
+  const VectorD qbar = ahat.colwise().mean().transpose();
+  // mean over j != j' of Qbar_j' c_j
+  const double v_c = (c.sum() * qbar.sum() - c.dot(qbar)) / static_cast<double>(A * (A - 1));
+  return action - 2.0 * (parts.v_hq + v_c) + parts.v2_h;
+}
+
+// ---- the oracle per-block baseline -----------------------------------------
+//
+// For a partition B (joined with the covariance's blocks, so that a_k is
+// independent of a_{-k}) the estimator
+//   g = sum_k u_k (Ahat - b_k(s, a_{-k})),  b_k = E_{a_k' ~ pi_k}[Q(s, a_k', a_{-k})],
+// u_k = grad log pi_k(a_k | s): each block's Rao-Blackwellised baseline
+// with the true Q, what ASDG (adfb at K = m, gadb's at K = 1) would reach
+// with a perfect critic. b_k does not depend on the continuation, so the
+// state and trajectory terms are those of u Ahat; the action term
+// tr Var_a(Y), Y = sum_k u_k (Q - b_k), is measured from two more
+// continuations per (action j, block k), r = 1, 2, in which block k's
+// action alone is redrawn (a fresh draw of pi_k(.|s), its own stream):
+//   D^r_jk = Ahat_j,r - Ahat^(k,r)_j        E[D^r_jk | a_j] = Q_j - b_k(s, a_j,-k)
+//   y^r_j  = sum_k u_jk D^r_jk              (the surrogate's gradient with advantages D^r_j)
+//   action = mean_j y^1_j . y^2_j - (sum_j y^1_j . sum_j' y^2_j' - sum_j y^1_j . y^2_j) / (A)
+// (Ahat_j,r: the first two of the T streams shared by the actions). y^1_j
+// and y^2_j are independent given a_j (other streams, other redraws), so
+// their product estimates |Y_j|^2 without bias, and pairs of actions give
+// |E Y|^2. With more than `sampled` blocks, each y^r_j sums over `sampled`
+// blocks drawn without replacement, weighted K / sampled: still unbiased,
+// noisier, and the cost bounded (2 A sampled continuations per state).
+struct OraclePlan {
+  std::string name;  // "K=1", "K=m", "true", or the source of a preset's partition
+  Partition joined;
+  std::unique_ptr<policy::GaussianPolicy> policy;  // the measured policy under `joined`
+  std::vector<Index> to_measured;
+  int sampled = 0;  // blocks redrawn per (action, r)
+};
+
+// The plan for `part` (joined with the covariance); `sampled` 0: every block.
+OraclePlan plan_oracle(const std::string& name, const Partition& part,
+                       const policy::GaussianPolicy& measured, int sampled) {
+  OraclePlan o{.name = name,
+               .joined = join_with_covariance(part, measured),
+               .policy = std::make_unique<policy::GaussianPolicy>(measured),
+               .to_measured = {},
+               .sampled = 0};
+  o.policy->set_partition(o.joined);
+  o.to_measured = o.policy->param_map_to(measured);
+  const int k = o.joined.num_blocks();
+  o.sampled = sampled > 0 ? std::min(sampled, k) : k;
+  return o;
+}
+
+// One oracle partition per distinct partition of the presets (joined),
+// and the task's true one when it is not among them.
+std::vector<OraclePlan> plan_oracles(const std::vector<PresetPlan>& plans,
+                                     const std::optional<Partition>& true_partition,
+                                     const policy::GaussianPolicy& measured, int sampled) {
+  std::vector<OraclePlan> out;
+  if (sampled <= 0) return out;
+  const int m = static_cast<int>(measured.act_dim());
+  std::optional<Partition> joined_true;
+  if (true_partition) joined_true = join_with_covariance(*true_partition, measured);
+  const auto add = [&](const Partition& part, const std::string& source) {
+    const Partition joined = join_with_covariance(part, measured);
+    for (const auto& o : out)
+      if (o.joined == joined) return;
+    const int k = joined.num_blocks();
+    const std::string name = k == 1                                  ? "K=1"
+                             : k == m                                ? "K=m"
+                             : joined_true && joined == *joined_true ? "true"
+                                                                     : source;
+    out.push_back(plan_oracle(name, joined, measured, sampled));
+  };
+  for (const auto& p : plans) add(p.joined, p.source);
+  if (true_partition) add(*true_partition, "true");
+  POSA_REQUIRE(out.size() <= kMaxOraclePartitions,
+               "at most " + std::to_string(kMaxOraclePartitions) + " oracle partitions");
+  return out;
+}
+
 struct Measured {
   const std::vector<PresetPlan>& plans;
   const CriticSource& critic;
   double adv_mean = 0.0, adv_std = 1.0;
+  const std::vector<OraclePlan>& oracles;
 };
 
 // The two-way estimates of state i for every preset.
@@ -605,6 +783,8 @@ void state_estimates(const Setup& s, const Measured& ms, Worker& w, int i, State
   const double ms_b = dA / (dT - 1.0) * sc.e.colwise().squaredNorm().sum();
   const double ms_ab = q_ab / ((dA - 1.0) * (dT - 1.0));
   out.trajectory[static_cast<size_t>(i)] = traj;
+  sc.h = sc.u.colwise().squaredNorm().transpose();
+  const OracleStateParts oracle = oracle_state_parts(ahat, sc.h);
   for (size_t p = 0; p < ms.plans.size(); ++p) {
     const PresetPlan& plan = ms.plans[p];
     sc.w.setZero(P, A);
@@ -644,8 +824,88 @@ void state_estimates(const Setup& s, const Measured& ms, Worker& w, int i, State
       out.action[p][static_cast<size_t>(i)] = (ms_a - ms_ab) / dT;
       out.noise[p][static_cast<size_t>(i)] = (ms_a + ms_b - ms_ab) / (dA * dT);
     }
+    sc.c = (sc.w.array() * sc.u.array()).colwise().sum().transpose();
+    // Only for a preset without a baseline: one with a baseline holds a
+    // state part of its own already, and V subtracted again would count
+    // it twice.
+    out.action_oracle_v[p][static_cast<size_t>(i)] =
+        plan.has_baseline()
+            ? std::nan("")
+            : oracle_state_action(out.action[p][static_cast<size_t>(i)], oracle, ahat, sc.c);
     out.mean_grad[p].row(i) = sc.gbar.transpose();
   }
+}
+
+// The oracle per-block baseline's action term at state i for plan `o`
+// (index `oi`), from sc's actions and their advantages (state_estimates
+// ran first: sc.ahat).
+double oracle_block_action(const Setup& s, const Measured& ms, Worker& w, int i, int oi,
+                           const OraclePlan& o, StateScratch& sc) {
+  const int A = s.config.actions, T = s.config.continuations;
+  const int K = o.joined.num_blocks(), nb = o.sampled;
+  const int n = A * nb * 2;
+  const Eigen::Map<const MatrixD> ahat(sc.ahat.data(), T, A);
+  const std::uint64_t tag =
+      (static_cast<std::uint64_t>(i) << 20) + (static_cast<std::uint64_t>(oi) << 16);
+  // Column (j nb + q) 2 + r: action j with block picks[(j 2 + r) nb + q] redrawn.
+  Rng pick(s.config.seed, kOraclePickStream + tag);
+  std::vector<int> order(static_cast<size_t>(K)), picks;
+  for (int j = 0; j < A; ++j)
+    for (int r = 0; r < 2; ++r) {
+      std::iota(order.begin(), order.end(), 0);
+      for (int q = 0; q < nb; ++q) {  // the first nb of a random permutation
+        const auto at = q + static_cast<int>(pick.below(static_cast<std::uint64_t>(K - q)));
+        std::swap(order[static_cast<size_t>(q)], order[static_cast<size_t>(at)]);
+        picks.push_back(order[static_cast<size_t>(q)]);
+      }
+    }
+  const Matrix obs = w.obs1.replicate(1, n);
+  Rng fresh(s.config.seed, kOracleActionStream + tag);
+  s.policy.sample(obs, fresh, sc.oracle_act, sc.oracle_xi, sc.oracle_ws);
+  sc.first.resize(s.policy.act_dim(), n);
+  sc.streams.resize(static_cast<size_t>(n));
+  for (int j = 0; j < A; ++j)
+    for (int q = 0; q < nb; ++q)
+      for (int r = 0; r < 2; ++r) {
+        const int c = (j * nb + q) * 2 + r;
+        sc.first.col(c) = sc.act.col(j);
+        const int k = picks[static_cast<size_t>((j * 2 + r) * nb + q)];
+        for (const int d : o.joined.blocks()[static_cast<size_t>(k)])
+          sc.first(d, c) = sc.oracle_act(d, c);
+        sc.streams[static_cast<size_t>(c)] =
+            kOracleContinuationStream + tag + static_cast<std::uint64_t>(c);
+      }
+  // In batches of the worker's copies.
+  sc.oracle_adv.resize(n);
+  const long before = w.env_steps;
+  const auto copies = static_cast<int>(w.copies.size());
+  for (int start = 0; start < n; start += copies) {
+    const int len = std::min(copies, n - start);
+    const Matrix first = sc.first.middleCols(start, len);
+    const std::vector<std::uint64_t> streams(sc.streams.begin() + start,
+                                             sc.streams.begin() + start + len);
+    continue_batch(s, w, first, streams, sc, sc.oracle_adv.segment(start, len));
+  }
+  w.oracle_env_steps += w.env_steps - before;
+  const Index P = s.policy.num_params();
+  MatrixD y[2] = {MatrixD(P, A), MatrixD(P, A)};
+  const double weight = static_cast<double>(K) / nb;
+  for (int j = 0; j < A; ++j)
+    for (int r = 0; r < 2; ++r) {
+      sc.adv1.setZero(K, 1);
+      for (int q = 0; q < nb; ++q) {
+        const int c = (j * nb + q) * 2 + r;
+        const double redrawn = (sc.oracle_adv(c) - ms.adv_mean) / (ms.adv_std + kAdvEpsilon);
+        const int k = picks[static_cast<size_t>((j * 2 + r) * nb + q)];
+        sc.adv1(k, 0) = static_cast<Scalar>(weight * (ahat(r, j) - redrawn));
+      }
+      sc.act1 = sc.act.col(j);
+      sample_gradient(*o.policy, s, sc, w.obs1, sc.act1, sc.adv1, nullptr, nullptr, &o.to_measured,
+                      y[r].col(j));
+    }
+  const double same = (y[0].array() * y[1].array()).sum();  // sum_j y1_j . y2_j
+  const double cross = y[0].rowwise().sum().dot(y[1].rowwise().sum()) - same;
+  return same / A - cross / (static_cast<double>(A) * (A - 1));
 }
 
 void measure_state(const Setup& s, const Measured& ms, Worker& w, int i, StateScratch& sc,
@@ -670,6 +930,9 @@ void measure_state(const Setup& s, const Measured& ms, Worker& w, int i, StateSc
   sc.mean = sc.actions_ws.mean;
   continue_from_state(s, w, i, sc);
   state_estimates(s, ms, w, i, sc, q, units, out);
+  for (size_t o = 0; o < ms.oracles.size(); ++o)
+    out.action_oracle_blocks[o][static_cast<size_t>(i)] =
+        oracle_block_action(s, ms, w, i, static_cast<int>(o), ms.oracles[o], sc);
 }
 
 StateScratch make_scratch(const Setup& s) {
@@ -691,6 +954,7 @@ StateScratch make_scratch(const Setup& s) {
 // a resample's multiplicities: its replicate).
 struct Terms {
   double state = 0, action = 0, trajectory = 0;
+  double action_oracle_v = 0;  // the action term with the oracle state baseline
   [[nodiscard]] double total() const { return state + action + trajectory; }
 };
 
@@ -742,79 +1006,149 @@ Interval interval(double value, std::vector<double>& draws) {
   return {value, at(0.025), at(0.975)};
 }
 
+// A quantity's point estimate (first) and its bootstrap replicates.
+using Replicated = std::vector<double>;
+
+Interval interval_of(const Replicated& r) {
+  std::vector<double> draws(r.begin() + 1, r.end());
+  return interval(r.front(), draws);
+}
+
+// The replicated quantities of a preset and of an oracle partition.
+enum PresetQuantity {
+  kTotal,
+  kState,
+  kAction,
+  kTraj,
+  kStateShare,
+  kActionShare,
+  kTrajShare,
+  kTotalRatio,
+  kActionRatio,
+  kOracleVAction,
+  kOracleVTotal,
+  kOracleVRemovedShare,
+  kCeilingReached,
+  kPresetQuantities
+};
+enum OracleQuantity {
+  kOracleAction,
+  kOracleTotal,
+  kOracleRemoved,
+  kOracleBeyondV,
+  kOracleQuantities
+};
+
+// The quantities at one set of state weights (all 1: the estimate; a
+// resample's multiplicities: its replicate), appended to `preset` and
+// `oracle`.
+struct Replicator {
+  const StateResults& res;
+  const DecompositionReport& rep;
+  std::vector<WeightedSum>& sums;
+  int ppo = -1;  // the index of ppo among the presets, -1 if it is not one
+  std::vector<std::array<Replicated, kPresetQuantities>> preset;
+  std::vector<std::array<Replicated, kOracleQuantities>> oracle;
+
+  static double mean(const VectorD& counts, const std::vector<double>& per_state) {
+    return counts.dot(Eigen::Map<const VectorD>(per_state.data(), counts.size())) /
+           static_cast<double>(counts.size());
+  }
+  void operator()(const VectorD& counts) {
+    const size_t np = res.action.size(), no = res.action_oracle_blocks.size();
+    const VectorD traj = Eigen::Map<const VectorD>(res.trajectory.data(), counts.size());
+    std::vector<Terms> t(np);
+    for (size_t p = 0; p < np; ++p) {
+      t[p] = terms(counts, traj, Eigen::Map<const VectorD>(res.action[p].data(), counts.size()),
+                   Eigen::Map<const VectorD>(res.noise[p].data(), counts.size()), sums[p]);
+      t[p].action_oracle_v = mean(counts, res.action_oracle_v[p]);
+    }
+    const double nan = std::nan("");
+    const double ppo_total = ppo >= 0 ? t[static_cast<size_t>(ppo)].total() : nan;
+    std::vector<double> oracle_total(no);
+    for (size_t o = 0; o < no; ++o) {
+      // Its state and trajectory terms are u Ahat's: ppo's (any preset's
+      // estimate of the same terms without it).
+      const Terms& base = t[ppo >= 0 ? static_cast<size_t>(ppo) : 0];
+      const double action = mean(counts, res.action_oracle_blocks[o]);
+      oracle_total[o] = base.state + action + base.trajectory;
+      const double v_total = base.state + base.action_oracle_v + base.trajectory;
+      oracle[o][kOracleAction].push_back(action);
+      oracle[o][kOracleTotal].push_back(oracle_total[o]);
+      oracle[o][kOracleRemoved].push_back((ppo_total - oracle_total[o]) / ppo_total);
+      oracle[o][kOracleBeyondV].push_back((v_total - oracle_total[o]) / ppo_total);
+    }
+    for (size_t p = 0; p < np; ++p) {
+      const double total = t[p].total();
+      auto& q = preset[p];
+      q[kTotal].push_back(total);
+      q[kState].push_back(t[p].state);
+      q[kAction].push_back(t[p].action);
+      q[kTraj].push_back(t[p].trajectory);
+      q[kStateShare].push_back(t[p].state / total);
+      q[kActionShare].push_back(t[p].action / total);
+      q[kTrajShare].push_back(t[p].trajectory / total);
+      q[kTotalRatio].push_back(total / ppo_total);
+      q[kActionRatio].push_back(ppo >= 0 ? t[p].action / t[static_cast<size_t>(ppo)].action : nan);
+      q[kOracleVAction].push_back(t[p].action_oracle_v);
+      q[kOracleVTotal].push_back(t[p].state + t[p].action_oracle_v + t[p].trajectory);
+      q[kOracleVRemovedShare].push_back((t[p].action - t[p].action_oracle_v) / total);
+      const int o = rep.estimators[p].oracle;
+      q[kCeilingReached].push_back(
+          o >= 0 ? (ppo_total - total) / (ppo_total - oracle_total[static_cast<size_t>(o)]) : nan);
+    }
+  }
+};
+
 void summarise(const DecompositionConfig& config, const StateResults& res,
                const std::vector<PresetPlan>& plans, DecompositionReport& rep) {
   const Index S = config.states;
   const size_t np = plans.size();
-  const VectorD traj = Eigen::Map<const VectorD>(res.trajectory.data(), S);
-  std::vector<VectorD> action(np), noise(np);
   std::vector<WeightedSum> sums;
-  for (size_t p = 0; p < np; ++p) {
-    action[p] = Eigen::Map<const VectorD>(res.action[p].data(), S);
-    noise[p] = Eigen::Map<const VectorD>(res.noise[p].data(), S);
-    sums.emplace_back(res.mean_grad[p], config.bootstrap + 1);
-  }
-  // Names of the replicated quantities per preset.
-  enum {
-    kTotal,
-    kState,
-    kAction,
-    kTraj,
-    kStateShare,
-    kActionShare,
-    kTrajShare,
-    kTotalRatio,
-    kActionRatio,
-    kCount
-  };
-  std::vector<std::array<std::vector<double>, kCount>> draws(np);
-  auto values = [&](const VectorD& counts) {
-    std::vector<Terms> t(np);
-    for (size_t p = 0; p < np; ++p) t[p] = terms(counts, traj, action[p], noise[p], sums[p]);
-    return t;
-  };
-  const auto ppo = std::find_if(plans.begin(), plans.end(), [](const PresetPlan& p) {
-    return p.preset == estimator::Preset::kPpo;
-  });
-  const auto ppo_index = static_cast<size_t>(ppo - plans.begin());
-  auto record = [&](const std::vector<Terms>& t, auto&& put) {
-    for (size_t p = 0; p < np; ++p) {
-      const double total = t[p].total();
-      const double nan = std::nan("");
-      put(p, kTotal, total);
-      put(p, kState, t[p].state);
-      put(p, kAction, t[p].action);
-      put(p, kTraj, t[p].trajectory);
-      put(p, kStateShare, t[p].state / total);
-      put(p, kActionShare, t[p].action / total);
-      put(p, kTrajShare, t[p].trajectory / total);
-      put(p, kTotalRatio, ppo == plans.end() ? nan : total / t[ppo_index].total());
-      put(p, kActionRatio, ppo == plans.end() ? nan : t[p].action / t[ppo_index].action);
-    }
-  };
-  std::vector<std::array<double, kCount>> point(np);
-  record(values(VectorD::Ones(S)), [&](size_t p, int q, double v) { point[p][q] = v; });
+  for (size_t p = 0; p < np; ++p) sums.emplace_back(res.mean_grad[p], config.bootstrap + 1);
+  Replicator replicate{.res = res,
+                       .rep = rep,
+                       .sums = sums,
+                       .ppo = -1,
+                       .preset = std::vector<std::array<Replicated, kPresetQuantities>>(np),
+                       .oracle = std::vector<std::array<Replicated, kOracleQuantities>>(
+                           res.action_oracle_blocks.size())};
+  for (size_t p = 0; p < np; ++p)
+    if (plans[p].preset == estimator::Preset::kPpo) replicate.ppo = static_cast<int>(p);
+  replicate(VectorD::Ones(S));
   Rng rng(config.seed, kBootstrapStream);
   VectorD counts(S);
   for (int b = 0; b < config.bootstrap; ++b) {
     counts.setZero();
     for (Index i = 0; i < S; ++i)
       counts(static_cast<Index>(rng.below(static_cast<std::uint64_t>(S)))) += 1.0;
-    record(values(counts), [&](size_t p, int q, double v) { draws[p][q].push_back(v); });
+    replicate(counts);
   }
   for (size_t p = 0; p < np; ++p) {
     DecomposedEstimator& e = rep.estimators[p];
-    auto iv = [&](int q) { return interval(point[p][q], draws[p][q]); };
-    e.total = iv(kTotal);
-    e.state = iv(kState);
-    e.action = iv(kAction);
-    e.trajectory = iv(kTraj);
-    e.state_share = iv(kStateShare);
-    e.action_share = iv(kActionShare);
-    e.trajectory_share = iv(kTrajShare);
-    e.total_ratio_to_ppo = iv(kTotalRatio);
-    e.action_ratio_to_ppo = iv(kActionRatio);
+    const auto& q = replicate.preset[p];
+    e.total = interval_of(q[kTotal]);
+    e.state = interval_of(q[kState]);
+    e.action = interval_of(q[kAction]);
+    e.trajectory = interval_of(q[kTraj]);
+    e.state_share = interval_of(q[kStateShare]);
+    e.action_share = interval_of(q[kActionShare]);
+    e.trajectory_share = interval_of(q[kTrajShare]);
+    e.total_ratio_to_ppo = interval_of(q[kTotalRatio]);
+    e.action_ratio_to_ppo = interval_of(q[kActionRatio]);
+    e.oracle_v_action = interval_of(q[kOracleVAction]);
+    e.oracle_v_total = interval_of(q[kOracleVTotal]);
+    e.oracle_v_removed_share = interval_of(q[kOracleVRemovedShare]);
+    e.ceiling_reached = interval_of(q[kCeilingReached]);
     e.batch_total = e.total.value / static_cast<double>(rep.batch_size);
+  }
+  for (size_t o = 0; o < rep.oracle_blocks.size(); ++o) {
+    OracleBlockBaseline& b = rep.oracle_blocks[o];
+    const auto& q = replicate.oracle[o];
+    b.action = interval_of(q[kOracleAction]);
+    b.total = interval_of(q[kOracleTotal]);
+    b.removed_share = interval_of(q[kOracleRemoved]);
+    b.beyond_v_share = interval_of(q[kOracleBeyondV]);
   }
 }
 
@@ -828,6 +1162,7 @@ void check_config(const DecompositionConfig& c) {
   POSA_REQUIRE(c.reference_steps >= 64, "reference steps must be at least 64");
   POSA_REQUIRE(c.fit_epochs >= 1, "fit epochs must be at least 1");
   POSA_REQUIRE(!c.estimators.empty(), "estimators must name at least one estimator");
+  POSA_REQUIRE(c.oracle_blocks >= 0, "oracle blocks must be at least 0 (0: none)");
 }
 
 }  // namespace
@@ -933,14 +1268,22 @@ DecompositionReport decompose_variance(const DecompositionSubject& subject,
   std::vector<PresetPlan> plans;
   for (auto p : config.estimators)
     plans.push_back(plan_preset(p, subject, config, ref, critic, true_partition));
-  const Measured ms{plans, critic, adv_mean, adv_std};
+  const std::vector<OraclePlan> oracles =
+      plan_oracles(plans, true_partition, s.policy, config.oracle_blocks);
+  const Measured ms{plans, critic, adv_mean, adv_std, oracles};
 
   const size_t np = plans.size();
   const Index P = s.policy.num_params();
-  StateResults res{std::vector<double>(static_cast<size_t>(config.states)),
-                   std::vector<std::vector<double>>(np, std::vector<double>(config.states)),
-                   std::vector<std::vector<double>>(np, std::vector<double>(config.states)),
-                   std::vector<MatrixD>(np, MatrixD(config.states, P))};
+  const auto per_preset = [&] {
+    return std::vector<std::vector<double>>(np, std::vector<double>(config.states));
+  };
+  StateResults res{
+      std::vector<double>(static_cast<size_t>(config.states)),
+      per_preset(),
+      per_preset(),
+      per_preset(),
+      std::vector<MatrixD>(np, MatrixD(config.states, P)),
+      std::vector<std::vector<double>>(oracles.size(), std::vector<double>(config.states))};
   pool.run(config.threads, [&](int t) {
     Worker& w = workers[static_cast<size_t>(t)];
     StateScratch sc = make_scratch(s);
@@ -988,8 +1331,21 @@ DecompositionReport decompose_variance(const DecompositionSubject& subject,
     e.block_scales.assign(p.block_scale.data(), p.block_scale.data() + p.block_scale.size());
     rep.estimators.push_back(e);
   }
+  for (size_t o = 0; o < oracles.size(); ++o) {
+    OracleBlockBaseline b;
+    b.name = oracles[o].name;
+    b.partition = oracles[o].joined.to_string();
+    b.blocks = oracles[o].joined.num_blocks();
+    b.sampled = oracles[o].sampled;
+    rep.oracle_blocks.push_back(b);
+    for (size_t p = 0; p < np; ++p)
+      if (plans[p].joined == oracles[o].joined) rep.estimators[p].oracle = static_cast<int>(o);
+  }
   summarise(config, res, plans, rep);
-  for (const auto& w : workers) rep.env_steps += w.env_steps;
+  for (const auto& w : workers) {
+    rep.env_steps += w.env_steps;
+    rep.oracle_env_steps += w.oracle_env_steps;
+  }
   rep.seconds = std::chrono::duration<double>(Clock::now() - start).count();
   return rep;
 }

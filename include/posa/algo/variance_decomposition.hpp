@@ -133,6 +133,12 @@ struct DecompositionConfig {
   // run's. A run's own per-block c where it has them, else fitted on
   // reference samples the critic did not see.
   std::optional<bool> shrink_blocks;
+  // The oracle per-block baselines (variance_decomposition.cpp, "the
+  // oracle per-block baseline"), one for each measured preset's partition
+  // and the task's true one: at most this many blocks redrawn per action,
+  // 2 continuations each (K / n weights when a partition has more); 0: no
+  // oracle per-block baselines.
+  int oracle_blocks = 4;
   // A deliberately wrong variant for the tests: no correction for the
   // within-state noise (state and action terms biased upwards).
   bool skip_noise_correction = false;
@@ -157,9 +163,38 @@ struct DecomposedEstimator {
   Interval total, state, action, trajectory;
   Interval state_share, action_share, trajectory_share;  // of the total
   Interval total_ratio_to_ppo, action_ratio_to_ppo;      // NaN without ppo
+  // The oracle state baseline: the same estimator with V(s) = E[Ahat | s]
+  // subtracted (times the score), the baseline of an exact value network.
+  // The state and trajectory terms are unchanged; the action term and the
+  // total become these, and removed_share is what it takes away, as a
+  // share of `total`. NaN for a preset with a baseline (its own baselines
+  // carry a state part already) and with fewer than 3 actions per state.
+  Interval oracle_v_action, oracle_v_total, oracle_v_removed_share;
+  // The oracle per-block baseline on this preset's partition (an index
+  // into DecompositionReport::oracle_blocks; -1 without them), and the
+  // share of its ceiling this preset's fitted baselines reach: (ppo's
+  // total - this total) / (ppo's total - the oracle's total). NaN without
+  // ppo.
+  int oracle = -1;
+  Interval ceiling_reached;
   // tr Var of one batch's mean gradient, total / batch, assuming the
   // batch's samples independent.
   double batch_total = 0.0;
+};
+
+// The oracle per-block baseline on one partition: b_k = E_{a_k}[Q(s, a)]
+// for each block k, estimated from continuations in which only block k's
+// action is redrawn.
+struct OracleBlockBaseline {
+  std::string name;       // "K=1", "K=m", "true", or a preset's partition source
+  std::string partition;  // joined with the covariance's blocks
+  int blocks = 0;         // K
+  int sampled = 0;        // blocks redrawn per action (all when it is K)
+  // Its action term and total; removed_share: (ppo's total - its total) /
+  // ppo's; beyond_v_share: (the oracle state baseline's total - its
+  // total) / ppo's, what action dependence removes beyond an exact value
+  // network. The ratios are NaN without ppo.
+  Interval action, total, removed_share, beyond_v_share;
 };
 
 struct DecompositionReport {
@@ -175,10 +210,12 @@ struct DecompositionReport {
   std::string critic;           // none, run or fitted
   double baseline_scale = 1.0;  // c of the baselines c Q
   long env_steps = 0;           // environment steps the measurement took
+  long oracle_env_steps = 0;    // of those, the oracle per-block baselines'
   double seconds = 0.0;
   int threads = 0;
   std::uint64_t seed = 0;
   std::vector<DecomposedEstimator> estimators;
+  std::vector<OracleBlockBaseline> oracle_blocks;
 };
 
 // The smallest L >= 1 with (gamma lambda)^L < 0.01.
