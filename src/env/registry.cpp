@@ -19,6 +19,12 @@ namespace {
 
 constexpr int kMaxCopies = 64;
 
+// "<N>x-<id>": the copies N and the id copied.
+const std::regex& composite_pattern() {
+  static const std::regex pattern(R"(^([0-9]+)x-(.+)$)");
+  return pattern;
+}
+
 std::string known_ids_text();
 
 // Splits "base:key=value,key=value" into base and args.
@@ -63,10 +69,7 @@ std::vector<EnvFamily> builtin_families() {
                  "the composite to its horizon (other options go to the copies)",
                  {"2x-Hopper-v4", "3x-Hopper-v4", "2x-Walker2d-v4", "2x-Ant-v4",
                   "2x-Hopper-v4:independent=true"},
-                 [](const std::string& id) {
-                   static const std::regex composite(R"(^([0-9]+)x-(.+)$)");
-                   return std::regex_match(id, composite);
-                 },
+                 [](const std::string& id) { return std::regex_match(id, composite_pattern()); },
                  make_composite});
   out.push_back({"Quadratic-m<M>-k<K>",
                  "synthetic quadratic task with K hidden action blocks",
@@ -126,16 +129,14 @@ std::optional<Registered> find_family(const std::string& id) {
 // holds: 4x-8x-Hopper-v4 holds 32. Each count is read from at most three
 // digits, so the product cannot overflow before it is compared.
 long nested_copies(const std::string& id) {
-  static const std::regex composite(R"(^([0-9]+)x-(.+)$)");
   std::smatch match;
-  if (!std::regex_match(id, match, composite)) return 1;
+  if (!std::regex_match(id, match, composite_pattern())) return 1;
   return std::stol(match[1].str().substr(0, 3)) * std::min(nested_copies(match[2].str()), 1000L);
 }
 
 std::unique_ptr<Env> make_composite(const std::string& id, const EnvArgs& args) {
-  static const std::regex composite(R"(^([0-9]+)x-(.+)$)");
   std::smatch match;
-  std::regex_match(id, match, composite);
+  std::regex_match(id, match, composite_pattern());
   const int n = std::stoi(match[1].str().substr(0, 3));
   POSA_REQUIRE(
       n >= 1 && n <= kMaxCopies,
