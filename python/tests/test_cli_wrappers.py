@@ -18,6 +18,23 @@ def test_variance_returns_the_cli_json():
     assert adfb["var_ratio_to_ppo"] < 1.0  # per-dimension baselines cut the variance
 
 
+def test_variance_decomposition_reports_the_ceilings():
+    result = posa.variance("Quadratic-m6-k2", estimators=["ppo", "adfb"], decompose=True,
+                           states=40, actions=4, threads=1, bootstrap=50, fit_samples=1024,
+                           oracle_blocks=2)
+    ppo, adfb = result["estimators"]
+    # An exact value network's baseline, and each partition's oracle per-block one.
+    assert ppo["oracle_v"]["total"]["value"] < ppo["total"]["value"]
+    assert adfb["oracle_v"]["total"]["value"] is None  # adfb has baselines of its own
+    names = [o["name"] for o in result["oracle_blocks"]]
+    assert names == ["K=1", "K=m", "true"]
+    assert result["oracle_blocks"][1]["sampled"] == 2 and result["oracle_env_steps"] > 0
+    assert adfb["oracle_blocks"] == 1 and "ceiling_reached" in adfb
+    none = posa.variance("Quadratic-m6-k2", estimators=["ppo"], decompose=True, states=10,
+                         actions=3, threads=1, bootstrap=10, fit_samples=1024, oracle_blocks=0)
+    assert none["oracle_blocks"] == [] and none["oracle_env_steps"] == 0
+
+
 def test_compare_returns_its_summary(tmp_path):
     summary = posa.compare("Quadratic-m4-k2", steps=2048, out=tmp_path / "cmp", estimators=["ppo"],
                            seeds=[1, 2], jobs=2)
