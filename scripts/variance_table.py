@@ -9,6 +9,12 @@ preset's total (and action term) as a ratio to ppo's, with the 95%
 bootstrap intervals the command reports.
 
     scripts/variance_table.py FILE.json [FILE.json ...]
+    scripts/variance_table.py --ceiling FILE.json [FILE.json ...]
+
+With --ceiling, one row per file of the ceilings alone: ppo's total, the
+share an exact value network removes, the share each oracle per-block
+baseline removes beyond it, what each preset's fitted critic removes and
+the share of its partition's ceiling that is, and the seconds taken.
 """
 import json
 import sys
@@ -23,9 +29,56 @@ def interval(x, digits=2, percent=False):
     return f"{v} [{lo}, {hi}]"
 
 
+def ceiling_table(paths):
+    reports = []
+    for path in paths:
+        with open(path) as f:
+            reports.append(json.load(f))
+    oracles, presets = [], []
+    for r in reports:
+        for o in r.get("oracle_blocks", []):
+            if o["name"] not in oracles:
+                oracles.append(o["name"])
+        for e in r["estimators"]:
+            if e["name"] != "ppo" and e["name"] not in presets:
+                presets.append(e["name"])
+    head = ["task", "steps", "ppo total", "exact V removes %"]
+    head += [f"oracle {n} removes beyond V %" for n in oracles]
+    for n in presets:
+        head += [f"{n} removes %", f"{n}: % of its ceiling"]
+    head += ["seconds (oracle steps %)"]
+    print("| " + " | ".join(head) + " |")
+    print("|" + " --- |" * len(head))
+    for r in reports:
+        by_name = {e["name"]: e for e in r["estimators"]}
+        ppo = by_name["ppo"]
+        by_oracle = {o["name"]: o for o in r.get("oracle_blocks", [])}
+        cells = [r["env"], f"{r['total_steps']:,}",
+                 interval(ppo["total"], 3 if ppo["total"]["value"] < 10 else 1),
+                 interval(ppo["oracle_v"]["removed_share"], 0, True)]
+        for n in oracles:
+            cells.append(interval(by_oracle[n]["beyond_v_share"], 0, True) if n in by_oracle
+                         else "-")
+        for n in presets:
+            e = by_name.get(n)
+            if e is None:
+                cells += ["-", "-"]
+                continue
+            ratio = e["total_ratio_to_ppo"]
+            removed = {k: 1.0 - ratio[k] for k in ("value", "hi", "lo")}
+            removed = {"value": removed["value"], "lo": removed["hi"], "hi": removed["lo"]}
+            cells += [interval(removed, 0, True), interval(e.get("ceiling_reached"), 0, True)]
+        share = 100.0 * r.get("oracle_env_steps", 0) / max(1, r["env_steps"])
+        cells.append(f"{r['seconds']:.0f} ({share:.0f}%)")
+        print("| " + " | ".join(cells) + " |")
+
+
 def main():
+    if len(sys.argv) >= 2 and sys.argv[1] == "--ceiling":
+        ceiling_table(sys.argv[2:])
+        return
     if len(sys.argv) < 2:
-        sys.exit("usage: variance_table.py FILE.json [FILE.json ...]")
+        sys.exit("usage: variance_table.py [--ceiling] FILE.json [FILE.json ...]")
     rows = []
     others = []
     for path in sys.argv[1:]:

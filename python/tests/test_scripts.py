@@ -56,3 +56,35 @@ def test_partition_ari_knows_any_member_of_a_family(posa_cli, tmp_path):
                          text=True).stdout.split("\n")
     assert out[0] == "iteration total_steps K ARI"
     assert out[1] == "1 2048 3 1.000"  # the true partition, given
+
+
+def test_the_ceiling_table_and_figure_read_a_decomposition(tmp_path, posa_cli):
+    out = posa_cli("variance", "--decompose", "--env", "Quadratic-m6-k2", "--estimators",
+                   "ppo,adfb", "--states", 40, "--actions", 4, "--threads", 1, "--bootstrap", 50,
+                   "--fit-samples", 1024, "--json")
+    assert out.returncode == 0, out.stderr
+    report = tmp_path / "q.json"
+    report.write_text(out.stdout)
+    table = subprocess.run([sys.executable, SCRIPTS / "variance_table.py", "--ceiling", report],
+                           capture_output=True, text=True, check=True).stdout.splitlines()
+    assert table[0].startswith("| task | steps | ppo total | exact V removes % |")
+    assert "oracle K=m removes beyond V %" in table[0] and "adfb: % of its ceiling" in table[0]
+    row = table[2].split(" | ")
+    assert row[0] == "| Quadratic-m6-k2" and len(row) == len(table[0].split(" | "))
+    # The full table gains the same columns, and reads a report without them.
+    full = subprocess.run([sys.executable, SCRIPTS / "variance_table.py", report],
+                          capture_output=True, text=True, check=True).stdout
+    assert "exact V removes %" in full
+    import json
+    old = json.loads(out.stdout)
+    for e in old["estimators"]:
+        e.pop("oracle_v"), e.pop("oracle_blocks", None), e.pop("ceiling_reached", None)
+    old.pop("oracle_blocks")
+    (tmp_path / "old.json").write_text(json.dumps(old))
+    subprocess.run([sys.executable, SCRIPTS / "variance_table.py", tmp_path / "old.json"],
+                   check=True, capture_output=True)
+    figure = subprocess.run([sys.executable, SCRIPTS / "ceiling_figure.py", tmp_path / "c",
+                             report], capture_output=True, text=True)
+    assert figure.returncode == 0, figure.stderr
+    assert (tmp_path / "c.png").stat().st_size > 1000
+    assert "<svg" in (tmp_path / "c.svg").read_text()
