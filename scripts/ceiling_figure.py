@@ -5,7 +5,8 @@ gradient variance into what an exact value network removes (the oracle
 state baseline), what action dependence removes beyond it (the oracle
 per-block baseline of the finest partition measured, K = m where it is),
 and what no baseline removes; a point marks the share asdg's fitted
-baselines remove. Drawn by gnuplot, as PNG and SVG.
+baselines remove. A share estimated below 0 is drawn as 0. Drawn by
+gnuplot, as PNG and SVG.
 
     scripts/ceiling_figure.py OUT_STEM FILE.json [FILE.json ...]
 """
@@ -28,11 +29,15 @@ def shares(report):
     value = ppo["oracle_v"]["removed_share"]["value"]
     oracle = finest(report)
     beyond = oracle["beyond_v_share"]["value"] if oracle else 0.0
-    left = 1.0 - value - beyond
     asdg = by_name.get("asdg")
     removed = 1.0 - asdg["total_ratio_to_ppo"]["value"] if asdg else float("nan")
     steps = report["total_steps"]
-    label = f"{report['env'].replace('-v4', '')} {round(steps / 1000)}k"
+    env = report["env"].replace("-v4", "").replace(":independent=true", " ind.")
+    label = f"{env} {steps / 1e6:.0f}M" if steps >= 999_000 else f"{env} {steps / 1000:.0f}k"
+    # The estimates are unbiased, so a share near 0 can come out below it:
+    # drawn as 0 (the table gives the values).
+    value, beyond = max(value, 0.0), max(beyond, 0.0)
+    left = max(1.0 - value - beyond, 0.0)
     return label, value, beyond, left, removed
 
 
@@ -61,12 +66,13 @@ set style fill solid 0.85 border -1
 set boxwidth 0.7
 set yrange [0:100]
 set ylabel "share of ppo's gradient variance (%)"
-set xtics rotate by -30 nomirror
+set xtics rotate by -35 nomirror
+set rmargin 8
 set key below maxrows 2
 set grid ytics
 plot '{data}' using 2:xtic(1) title 'removed by an exact value network' lc rgb '#4c78a8', \\
      '' using 3 title 'removed beyond it by the oracle per-block baseline' lc rgb '#f58518', \\
-     '' using 4 title 'left by every baseline (state, trajectory)' lc rgb '#bab0ac', \\
+     '' using 4 title 'left by every baseline' lc rgb '#bab0ac', \\
      '' using 0:5 with points pt 7 ps 1.4 lc rgb '#e45756' title "removed by asdg's fitted critic"
 """
             try:
