@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "cli_runner.hpp"
+#include "error_matchers.hpp"
 #include "posa/algo/variance_decomposition.hpp"
 #include "posa/core/error.hpp"
 #include "posa/core/rng.hpp"
@@ -511,6 +512,14 @@ TEST(VarianceDecomposition, RejectsBadSizes) {
   DecompositionConfig c = hopper_config(1);
   c.actions = 1;
   EXPECT_THROW(algo::decompose_variance(subject, c), Error);
+  c.actions = 4000;  // refused before anything is drawn
+  c.oracle_blocks = 10;
+  testing::expect_error([&] { (void)algo::decompose_variance(subject, c); },
+                        {"actions x oracle blocks must be below 32768 (4000 x 10)"});
+  c.actions = 2;
+  c.oracle_blocks = -1;
+  testing::expect_error([&] { (void)algo::decompose_variance(subject, c); },
+                        {"oracle blocks must be at least 0"});
   EXPECT_EQ(algo::default_decomposition_horizon(0.99, 0.95), 76);
   EXPECT_EQ(algo::default_decomposition_horizon(0.0, 0.95), 1);
 }

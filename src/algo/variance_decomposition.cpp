@@ -1163,6 +1163,11 @@ void check_config(const DecompositionConfig& c) {
   POSA_REQUIRE(c.fit_epochs >= 1, "fit epochs must be at least 1");
   POSA_REQUIRE(!c.estimators.empty(), "estimators must name at least one estimator");
   POSA_REQUIRE(c.oracle_blocks >= 0, "oracle blocks must be at least 0 (0: none)");
+  // Each oracle's continuations of a state have streams of their own
+  // below 2^16 (kOracleContinuationStream).
+  POSA_REQUIRE(2L * c.actions * c.oracle_blocks < (1L << 16),
+               "actions x oracle blocks must be below 32768 (" + std::to_string(c.actions) + " x " +
+                   std::to_string(c.oracle_blocks) + ")");
 }
 
 }  // namespace
