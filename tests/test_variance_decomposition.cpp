@@ -130,6 +130,15 @@ struct DirectVariance {
   double value = 0.0, se = 0.0;
 };
 
+// The mean of |g_1 - g_2|^2 / 2 over pairs of independent samples, and its
+// standard error.
+DirectVariance from_halves(const std::vector<double>& halves) {
+  const Eigen::Map<const VectorD> h(halves.data(), static_cast<Index>(halves.size()));
+  const double n = static_cast<double>(h.size());
+  const double sd = std::sqrt((h.array() - h.mean()).square().sum() / (n - 1.0));
+  return {h.mean(), sd / std::sqrt(n)};
+}
+
 // With `oracle_v`, each sample's advantage has the exact E[Ahat | s]
 // subtracted (gamma 0: (E[r | s] - V(s) - mean) / std, E[r | s] in closed
 // form), the oracle state baseline computed independently.
@@ -173,10 +182,7 @@ DirectVariance direct_variance(const algo::DecompositionSubject& subject, double
     if (n % 2 == 1) halves.push_back((g - previous).squaredNorm() / 2);
     std::swap(g, previous);
   }
-  const Eigen::Map<const VectorD> h(halves.data(), static_cast<Index>(halves.size()));
-  const double n = static_cast<double>(h.size());
-  const double sd = std::sqrt((h.array() - h.mean()).square().sum() / (n - 1.0));
-  return {h.mean(), sd / std::sqrt(n)};
+  return from_halves(halves);
 }
 
 TEST(VarianceDecomposition, QuadraticTermsAddUpToTheDirectVariance) {
@@ -280,10 +286,7 @@ DirectVariance direct_block_variance(const algo::DecompositionSubject& subject, 
     if (n % 2 == 1) halves.push_back((g - previous).squaredNorm() / 2);
     std::swap(g, previous);
   }
-  const Eigen::Map<const VectorD> h(halves.data(), static_cast<Index>(halves.size()));
-  const double n = static_cast<double>(h.size());
-  const double sd = std::sqrt((h.array() - h.mean()).square().sum() / (n - 1.0));
-  return {h.mean(), sd / std::sqrt(n)};
+  return from_halves(halves);
 }
 
 // The oracle per-block baselines from continuations that redraw one

@@ -744,6 +744,39 @@ struct Measured {
   const std::vector<OraclePlan>& oracles;
 };
 
+// The baselines' part w_j of each action's gradient for `plan` (zero
+// without baselines) into sc.w (P x A): -grad of sum_k log pi_k b_k with
+// b = c Q of the critic, and the control variate's gradient for stein.
+void baseline_gradients(const Setup& s, const Measured& ms, const PresetPlan& plan, Worker& w,
+                        StateScratch& sc, estimator::ActionValue* q,
+                        estimator::PolicyUnitsActionValue* units) {
+  const int A = s.config.actions;
+  sc.w.setZero(s.policy.num_params(), A);
+  if (!plan.has_baseline()) return;
+  const bool stein = plan.spec.baseline == estimator::Baseline::kStein;
+  if (units != nullptr) units->set_policy(sc.mean, ms.critic.sigma);
+  estimator::compute_baselines(*q, plan.spec.baseline, plan.joined,
+                               s.time_input ? sc.state_rep : sc.obs_rep, sc.act, sc.mean,
+                               sc.baselines, stein ? &sc.qgrad : nullptr, sc.bws);
+  // One c for every block, or each block its own (then applied here).
+  auto c = static_cast<Scalar>(ms.critic.scale);
+  if (plan.block_scale.size() > 0) {
+    estimator::scale_baselines(plan.joined, plan.block_scale, sc.baselines,
+                               stein ? &sc.qgrad : nullptr);
+    c = 1;
+  }
+  for (int j = 0; j < A; ++j) {
+    sc.act1 = sc.act.col(j);
+    sc.adv1 = -c * sc.baselines.col(j);
+    if (stein) {
+      sc.xi_col = sc.xi.col(j);
+      sc.qgrad1 = c * sc.qgrad.col(j);
+    }
+    sample_gradient(*plan.policy, s, sc, w.obs1, sc.act1, sc.adv1, stein ? &sc.xi_col : nullptr,
+                    stein ? &sc.qgrad1 : nullptr, &plan.to_measured, sc.w.col(j));
+  }
+}
+
 // The two-way estimates of state i for every preset.
 void state_estimates(const Setup& s, const Measured& ms, Worker& w, int i, StateScratch& sc,
                      estimator::ActionValue* q, estimator::PolicyUnitsActionValue* units,
@@ -787,31 +820,7 @@ void state_estimates(const Setup& s, const Measured& ms, Worker& w, int i, State
   const OracleStateParts oracle = oracle_state_parts(ahat, sc.h);
   for (size_t p = 0; p < ms.plans.size(); ++p) {
     const PresetPlan& plan = ms.plans[p];
-    sc.w.setZero(P, A);
-    if (plan.has_baseline()) {
-      const bool stein = plan.spec.baseline == estimator::Baseline::kStein;
-      if (units != nullptr) units->set_policy(sc.mean, ms.critic.sigma);
-      estimator::compute_baselines(*q, plan.spec.baseline, plan.joined,
-                                   s.time_input ? sc.state_rep : sc.obs_rep, sc.act, sc.mean,
-                                   sc.baselines, stein ? &sc.qgrad : nullptr, sc.bws);
-      // One c for every block, or each block its own (then applied here).
-      auto c = static_cast<Scalar>(ms.critic.scale);
-      if (plan.block_scale.size() > 0) {
-        estimator::scale_baselines(plan.joined, plan.block_scale, sc.baselines,
-                                   stein ? &sc.qgrad : nullptr);
-        c = 1;
-      }
-      for (int j = 0; j < A; ++j) {
-        sc.act1 = sc.act.col(j);
-        sc.adv1 = -c * sc.baselines.col(j);
-        if (stein) {
-          sc.xi_col = sc.xi.col(j);
-          sc.qgrad1 = c * sc.qgrad.col(j);
-        }
-        sample_gradient(*plan.policy, s, sc, w.obs1, sc.act1, sc.adv1, stein ? &sc.xi_col : nullptr,
-                        stein ? &sc.qgrad1 : nullptr, &plan.to_measured, sc.w.col(j));
-      }
-    }
+    baseline_gradients(s, ms, plan, w, sc, q, units);
     sc.gbar_j = sc.w;
     for (int j = 0; j < A; ++j) sc.gbar_j.col(j) += ahat.col(j).mean() * sc.u.col(j);
     sc.gbar = sc.gbar_j.rowwise().mean();
@@ -1170,6 +1179,88 @@ void check_config(const DecompositionConfig& c) {
                    std::to_string(c.oracle_blocks) + ")");
 }
 
+// The critic the presets' baselines read: the run's (with its shrink
+// coefficients), else one fitted on the reference batch; none when no
+// preset needs one.
+CriticSource choose_critic(const DecompositionSubject& subject, const DecompositionConfig& config,
+                           const policy::GaussianPolicy& policy, const ReferenceBatch& ref,
+                           double adv_mean, double adv_std, ThreadPool& pool) {
+  const RunSpec& spec = subject.trainer->spec();
+  const TrainState& st = subject.trainer->state();
+  CriticSource critic;
+  bool needs_critic = false;
+  const int m = static_cast<int>(policy.act_dim());
+  for (auto p : config.estimators)
+    needs_critic |= estimator::resolve_estimator(p, config.subspaces, std::nullopt, std::nullopt, m)
+                        .needs_critic();
+  critic.policy_units = spec.critic_action_units == estimator::ActionUnits::kPolicy;
+  estimator::policy_std(policy.factor(), critic.sigma);
+  if (!needs_critic) return critic;
+  const VectorD target = (ref.adv.array() - adv_mean) / (adv_std + kAdvEpsilon);
+  if (st.critic && !subject.fresh) {
+    critic.kind = "run";
+    critic.net = &st.critic->model.net;
+    critic.params = &st.critic->model.params;
+    critic.scale = spec.critic_shrink ? st.critic->baseline_scale : 1.0;
+    if (spec.critic_shrink && spec.critic_shrink_blocks) {
+      critic.dim_scale = st.critic->dim_scale;
+    } else if (shrink_blocks(spec, config)) {
+      critic.held_target = target;
+    }
+  } else {
+    fit_critic(spec, config, ref, critic_input(critic, policy, ref), target, pool, critic);
+  }
+  return critic;
+}
+
+// Every state's estimates into `res`, state i on thread i mod threads.
+void measure_states(const Setup& s, const Measured& ms, std::vector<Worker>& workers,
+                    ThreadPool& pool, StateResults& res) {
+  const int threads = s.config.threads;
+  pool.run(threads, [&](int t) {
+    Worker& w = workers[static_cast<size_t>(t)];
+    StateScratch sc = make_scratch(s);
+    std::unique_ptr<estimator::CriticActionValue> raw;
+    std::unique_ptr<estimator::PolicyUnitsActionValue> units;
+    if (ms.critic.net != nullptr) {
+      raw = std::make_unique<estimator::CriticActionValue>(*ms.critic.net, *ms.critic.params,
+                                                           s.spec.partition_statistic);
+      if (ms.critic.policy_units) units = std::make_unique<estimator::PolicyUnitsActionValue>(*raw);
+    }
+    estimator::ActionValue* q =
+        units ? static_cast<estimator::ActionValue*>(units.get()) : raw.get();
+    for (int i = t; i < s.config.states; i += threads)
+      measure_state(s, ms, w, i, sc, q, units.get(), res);
+  });
+}
+
+// The report's entries of the presets and oracle partitions (their
+// figures come from summarise).
+void describe_plans(const std::vector<PresetPlan>& plans, const std::vector<OraclePlan>& oracles,
+                    const CriticSource& critic, DecompositionReport& rep) {
+  for (const auto& p : plans) {
+    DecomposedEstimator e;
+    e.name = estimator::preset_name(p.preset);
+    e.baseline = estimator::baseline_name(p.spec.baseline);
+    e.critic = p.has_baseline() ? critic.kind : "none";
+    e.partition = p.joined.to_string();
+    e.partition_source = p.source;
+    e.subspaces = p.joined.num_blocks();
+    e.block_scales.assign(p.block_scale.data(), p.block_scale.data() + p.block_scale.size());
+    rep.estimators.push_back(e);
+  }
+  for (size_t o = 0; o < oracles.size(); ++o) {
+    OracleBlockBaseline b;
+    b.name = oracles[o].name;
+    b.partition = oracles[o].joined.to_string();
+    b.blocks = oracles[o].joined.num_blocks();
+    b.sampled = oracles[o].sampled;
+    rep.oracle_blocks.push_back(b);
+    for (size_t p = 0; p < plans.size(); ++p)
+      if (plans[p].joined == oracles[o].joined) rep.estimators[p].oracle = static_cast<int>(o);
+  }
+}
+
 }  // namespace
 
 int default_decomposition_horizon(double gamma, double lambda) {
@@ -1244,31 +1335,7 @@ DecompositionReport decompose_variance(const DecompositionSubject& subject,
   const double adv_mean = ref.adv.mean();
   const double adv_std = std::sqrt((ref.adv.array() - adv_mean).square().mean());
 
-  // The critic: the run's, else one fitted on the reference batch.
-  CriticSource critic;
-  bool needs_critic = false;
-  const int m = static_cast<int>(s.policy.act_dim());
-  for (auto p : config.estimators)
-    needs_critic |= estimator::resolve_estimator(p, config.subspaces, std::nullopt, std::nullopt, m)
-                        .needs_critic();
-  critic.policy_units = spec.critic_action_units == estimator::ActionUnits::kPolicy;
-  estimator::policy_std(s.policy.factor(), critic.sigma);
-  if (needs_critic) {
-    if (st.critic && !subject.fresh) {
-      critic.kind = "run";
-      critic.net = &st.critic->model.net;
-      critic.params = &st.critic->model.params;
-      critic.scale = spec.critic_shrink ? st.critic->baseline_scale : 1.0;
-      if (spec.critic_shrink && spec.critic_shrink_blocks) {
-        critic.dim_scale = st.critic->dim_scale;
-      } else if (shrink_blocks(spec, config)) {
-        critic.held_target = (ref.adv.array() - adv_mean) / (adv_std + kAdvEpsilon);
-      }
-    } else {
-      const VectorD target = (ref.adv.array() - adv_mean) / (adv_std + kAdvEpsilon);
-      fit_critic(spec, config, ref, critic_input(critic, s.policy, ref), target, pool, critic);
-    }
-  }
+  CriticSource critic = choose_critic(subject, config, s.policy, ref, adv_mean, adv_std, pool);
   const std::optional<Partition> true_partition = workers[0].walker->true_partition();
   std::vector<PresetPlan> plans;
   for (auto p : config.estimators)
@@ -1289,21 +1356,7 @@ DecompositionReport decompose_variance(const DecompositionSubject& subject,
       per_preset(),
       std::vector<MatrixD>(np, MatrixD(config.states, P)),
       std::vector<std::vector<double>>(oracles.size(), std::vector<double>(config.states))};
-  pool.run(config.threads, [&](int t) {
-    Worker& w = workers[static_cast<size_t>(t)];
-    StateScratch sc = make_scratch(s);
-    std::unique_ptr<estimator::CriticActionValue> raw;
-    std::unique_ptr<estimator::PolicyUnitsActionValue> units;
-    if (critic.net != nullptr) {
-      raw = std::make_unique<estimator::CriticActionValue>(*critic.net, *critic.params,
-                                                           spec.partition_statistic);
-      if (critic.policy_units) units = std::make_unique<estimator::PolicyUnitsActionValue>(*raw);
-    }
-    estimator::ActionValue* q =
-        units ? static_cast<estimator::ActionValue*>(units.get()) : raw.get();
-    for (int i = t; i < config.states; i += config.threads)
-      measure_state(s, ms, w, i, sc, q, units.get(), res);
-  });
+  measure_states(s, ms, workers, pool, res);
 
   rep.env = spec.env;
   rep.source = subject.source;
@@ -1325,27 +1378,7 @@ DecompositionReport decompose_variance(const DecompositionSubject& subject,
   rep.baseline_scale = critic.scale;
   rep.threads = config.threads;
   rep.seed = config.seed;
-  for (const auto& p : plans) {
-    DecomposedEstimator e;
-    e.name = estimator::preset_name(p.preset);
-    e.baseline = estimator::baseline_name(p.spec.baseline);
-    e.critic = p.has_baseline() ? critic.kind : "none";
-    e.partition = p.joined.to_string();
-    e.partition_source = p.source;
-    e.subspaces = p.joined.num_blocks();
-    e.block_scales.assign(p.block_scale.data(), p.block_scale.data() + p.block_scale.size());
-    rep.estimators.push_back(e);
-  }
-  for (size_t o = 0; o < oracles.size(); ++o) {
-    OracleBlockBaseline b;
-    b.name = oracles[o].name;
-    b.partition = oracles[o].joined.to_string();
-    b.blocks = oracles[o].joined.num_blocks();
-    b.sampled = oracles[o].sampled;
-    rep.oracle_blocks.push_back(b);
-    for (size_t p = 0; p < np; ++p)
-      if (plans[p].joined == oracles[o].joined) rep.estimators[p].oracle = static_cast<int>(o);
-  }
+  describe_plans(plans, oracles, critic, rep);
   summarise(config, res, plans, rep);
   for (const auto& w : workers) {
     rep.env_steps += w.env_steps;
