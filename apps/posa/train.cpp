@@ -51,9 +51,10 @@ void print_start(const algo::RunSpec& cfg, const fs::path& dir) {
 }
 
 // Until the first iteration ends, a line every so often saying that it is
-// still running: with wide networks (--policy-hidden 20000,20000) or a
-// large batch an iteration takes minutes, and nothing else is printed
-// until it ends. The first after 30 s, then at 2, 5, 10, 20, ... minutes.
+// still running: with wide networks or a large batch an iteration can
+// take minutes (--policy-hidden 8000,8000 on Hopper-v4 had not ended its
+// first after 60 s), and nothing else is printed until it ends. The
+// first after 30 s, then at 2, 5, 10, 20, ... minutes.
 // POSA_FIRST_NOTICE_SECONDS changes the 30 s (for the tests).
 class FirstIterationNotice {
  public:

@@ -25,7 +25,7 @@ struct FinishedEpisode {
 };
 
 // The most environments one VecEnv steps (the envs setting's bound too):
-// each holds its own simulation, and 100,000 Hoppers took 18.8 GB.
+// each holds its own simulation, so memory grows with the count.
 inline constexpr int kMaxEnvs = 4096;
 
 class VecEnv {
